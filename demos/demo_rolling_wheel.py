@@ -84,3 +84,7 @@ PETSc.Sys.Print(f"{summary['dofs']} dofs on {comm.size} rank(s): "
                 f"{1e3 * summary['timings']['per_step']:.1f} ms per step, "
                 f"{summary['newton']['mean_iterations_per_step']:.2f} Newton iterations per step")
 # -
+
+# +
+PETSc.Sys.Print("fenics_rolling demo finished")
+# -

@@ -44,6 +44,13 @@ def _parser() -> argparse.ArgumentParser:
     check = sub.add_parser("check", help="validate a scene and print it resolved")
     check.add_argument("scene", nargs="?", help="scene TOML file")
     check.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    compare = sub.add_parser("compare", help="compare finished runs with the first (reference)")
+    compare.add_argument("dirs", nargs="+", metavar="DIR",
+                         help="run folders; the first is the reference")
+    compare.add_argument("--out", required=True, metavar="FOLDER",
+                         help="folder for the comparison files")
+    compare.add_argument("--force", action="store_true",
+                         help="overwrite an existing output folder")
     return parser
 
 
@@ -82,11 +89,30 @@ def _say(message: str, stream=sys.stdout) -> None:
         print(message, file=stream, flush=True)
 
 
+def _compare(args: argparse.Namespace, petsc_args: list[str]) -> int:
+    """``fenics-rolling compare``: raises BadInput, else prints where the files are."""
+    from fenics_rolling.compare import FILES, CompareError, compare_runs
+
+    if petsc_args:
+        raise BadInput(f"compare takes no PETSc options: {' '.join(petsc_args)}")
+    try:
+        result = compare_runs(args.dirs, args.out, force=args.force)
+    except CompareError as err:
+        raise BadInput(err) from None
+    first, last = result["window"]
+    _say(f"fenics-rolling: compared {len(result['rows'])} run(s) with {result['reference']} "
+         f"over t = {first:.4g}-{last:.4g} s; {', '.join(FILES)} in "
+         f"{os.path.normpath(args.out)}/", sys.stdout)  # the current stdout (pytest's capsys)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     ours, petsc_args = _split_petsc(argv)
     try:
         args = _parser().parse_args(ours)
+        if args.command == "compare":
+            return _compare(args, petsc_args)
         from fenics_rolling.scene import SceneError, load_scene
 
         try:

@@ -22,6 +22,7 @@ from mpi4py import MPI
 
 from fenics_rolling import compat, contact, forms, geometry, kinematics, materials
 from fenics_rolling.scene import Scene
+from fenics_rolling.solver import NewtonSolver
 
 
 @dataclasses.dataclass
@@ -65,6 +66,7 @@ class RollingProblem:
         self.measures = forms.Measures.create(msh, self.wheel.facet_tags,
                                               scene.solver.quadrature_degree,
                                               scene.solver.contact_quadrature_degree)
+        self.matrix_assemblies = 0
         start = time.perf_counter()
         self._build_residual()
         self._build_diagnostics()
@@ -76,34 +78,58 @@ class RollingProblem:
         """Mass of the wheel body per unit width (kg/m), from the discrete geometry."""
         return self._mass
 
+    @property
+    def area(self) -> float:
+        """Area of the discrete wheel (m^2)."""
+        return self._mass / float(self.params.density.value)
+
     # -- residual and Jacobian ----------------------------------------------------------------
-    def _build_residual(self) -> None:
-        m, it, c = self.measures, self.integrator, self.params
-        law = self.scene.friction.law
-        lmbda, mu, rho = c.lame_lambda, c.lame_mu, c.density
-        X = ufl.SpatialCoordinate(self.msh)
-        phi = ufl.TestFunction(self.V)
+    def _time_levels(self):
+        """(a_{n+1-alpha_m}, u_{n+1-alpha_f}, v_{n+1-alpha_f}) as UFL expressions of the unknown."""
+        it = self.integrator
         u, u_n, v_n, a_n = self.u, self.u_n, self.v_n, self.a_n
         a = forms.newmark_acceleration(u, u_n, v_n, a_n, it.dt, it.beta)
         v = forms.newmark_velocity(v_n, a_n, a, it.dt, it.gamma)
         a_m = (1.0 - it.alpha_m) * a + it.alpha_m * a_n
         u_f = (1.0 - it.alpha_f) * u + it.alpha_f * u_n
         v_f = (1.0 - it.alpha_f) * v + it.alpha_f * v_n
+        return a_m, u_f, v_f
+
+    def _boundary_terms(self, u_f, v_f, phi):
+        """(bedding and friction, axle loads): the terms that are nonlinear in every model kind."""
+        m, c = self.measures, self.params
+        X = ufl.SpatialCoordinate(self.msh)
+        traction = forms.contact_traction(X, u_f, v_f, c.level, c.modulus, c.friction_coefficient,
+                                          c.regularisation_velocity, self.scene.friction.law)
+        hub = forms.hub_traction(X, u_f, c.centre, c.hub_radius, self.loads)
+        return (forms.delta_W_contact(traction, phi, m.ds_tread),
+                forms.delta_W_ext(hub, phi, m.ds_hub))
+
+    def _build_residual(self) -> None:
+        m, it, c = self.measures, self.integrator, self.params
+        lmbda, mu, rho = c.lame_lambda, c.lame_mu, c.density
+        phi = ufl.TestFunction(self.V)
+        a_m, u_f, v_f = self._time_levels()
         lm, ds_lm = c.line_mass, m.ds_hub
-        contact_args = (c.level, c.modulus, c.friction_coefficient, c.regularisation_velocity,
-                        law)
-        traction = forms.contact_traction(X, u_f, v_f, *contact_args)
         R = (it.inertia * forms.delta_W_kin(rho, a_m, phi, m.dx, lm, ds_lm)
              + forms.delta_W_int(u_f, phi, lmbda, mu, m.dx)
              + forms.delta_W_visc(u_f, v_f, phi, lmbda, mu, c.retardation_time, m.dx)
              + forms.delta_W_settle(rho, v_f, phi, it.settle_damping, m.dx, lm, ds_lm)
              + forms.delta_W_grav(rho, self.loads.gravity, phi, m.dx, lm, ds_lm)
-             + forms.delta_W_contact(traction, phi, m.ds_tread)
-             + forms.delta_W_ext(forms.hub_traction(X, u_f, c.centre, c.hub_radius, self.loads),
-                                 phi, m.ds_hub))
-        J = ufl.derivative(R, u, ufl.TrialFunction(self.V))
+             + sum(self._boundary_terms(u_f, v_f, phi)))
+        J = ufl.derivative(R, self.u, ufl.TrialFunction(self.V))
         self.residual_form = compat.create_form(R)
         self.jacobian_form = compat.create_form(J)
+
+    def assemble_residual(self, b) -> None:
+        """Assemble the residual at the current unknown ``u`` into the PETSc vector ``b``."""
+        compat.assemble_vector_into(b, self.residual_form)
+
+    def make_solver(self, atol: float):
+        """The nonlinear solver of this model: PETSc SNES (Newton) with the exact Jacobian."""
+        sc = self.scene.solver
+        return NewtonSolver(self.comm, self.residual_form, self.jacobian_form, self.u,
+                            snes_type=sc.snes_type, max_iterations=sc.max_iterations, atol=atol)
 
     # -- diagnostics --------------------------------------------------------------------------
     def _build_diagnostics(self) -> None:
@@ -166,6 +192,8 @@ class RollingProblem:
                                                 self.Q)
 
     def _matrix(self, a) -> typing.Any:
+        """Assemble a bilinear form into a new matrix (done once per scene; counted)."""
+        self.matrix_assemblies += 1
         form = compat.create_form(a)
         A = compat.create_matrix(form)
         compat.assemble_matrix_into(A, form)

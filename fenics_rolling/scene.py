@@ -436,18 +436,24 @@ class Time:
         return 0.0, 0.0, beta, gamma
 
 
+#: The model kinds, see `Model`.
+MODEL_KINDS = ("nonlinear", "linear", "linear-corotational")
+
+
 @dataclass(frozen=True)
 class Model:
     """Model selection.
 
     Attributes:
-        kind: Model kind; only ``"nonlinear"`` (finite strain).
+        kind: ``"nonlinear"`` (finite strain, the full F of Eq. (7)), ``"linear"`` (Eq. (8)
+            literally: small strain in the global frame, F ~ I) or ``"linear-corotational"``
+            (Eq. (8) in the frame of the rigid motion eta of Eq. (6), sigma(eta X, u)).
     """
 
     kind: str = _unit("-")
 
     def __post_init__(self) -> None:
-        _Checker(self, "model").choice("kind", ("nonlinear",))
+        _Checker(self, "model").choice("kind", MODEL_KINDS)
 
 
 @dataclass(frozen=True)

@@ -38,9 +38,8 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from fenics_rolling import compat
-from fenics_rolling.problem import RollingProblem
+from fenics_rolling.linearised import create_problem
 from fenics_rolling.scene import Scene
-from fenics_rolling.solver import NewtonSolver
 
 logger = logging.getLogger(__name__)
 
@@ -53,6 +52,9 @@ SETTLE_FORCE_TOLERANCE = 1e-3
 SETTLE_ENERGY_TOLERANCE = 1e-6
 #: The settle phase lasts at most this many times time.settle_time.
 SETTLE_EXTENSION = 4.0
+#: The "linear" kind warns when its spurious moment exceeds this fraction of the friction's
+#: capacity (``Simulation._set_validity_angle``), an error as large as the uncertainty of kappa.
+LINEAR_MOMENT_TOLERANCE = 0.05
 
 
 class RunDiverged(RuntimeError):
@@ -100,7 +102,7 @@ class Simulation:
         self.probes = probes
         self.progress = progress and comm.rank == 0
         self.stop_requested = stop_requested or (lambda: False)
-        self.problem = RollingProblem(scene, comm)
+        self.problem = create_problem(scene, comm)
         p, sc = self.problem, scene
         loads = sc.loads
         self.weight = (p.wheel_mass + loads.axle_mass) * loads.gravity + loads.axle_load
@@ -108,10 +110,7 @@ class Simulation:
                                loads.braking_moment / sc.wheel.outer_radius,
                                abs(loads.axle_force),
                                1e-6 * sc.material.young_modulus * sc.wheel.outer_radius)
-        self.solver = NewtonSolver(comm, p.residual_form, p.jacobian_form, p.u,
-                                   snes_type=sc.solver.snes_type,
-                                   max_iterations=sc.solver.max_iterations,
-                                   atol=sc.solver.force_tolerance * self.force_scale)
+        self.solver = p.make_solver(sc.solver.force_tolerance * self.force_scale)
         self.settle_damping = self._settle_damping()
         self.scheme = sc.time.genalpha_parameters()
         p.integrator.set_scheme(*self.scheme)
@@ -136,6 +135,9 @@ class Simulation:
         self._last_field_time = None
         self.settle_end_actual = scene.time.settle_time
         self._step_omega = 0.0
+        self.warnings: list[str] = []
+        self.validity_angle: float | None = None
+        self.validity: dict[str, float] = {}
 
     # -- loads and parameters -----------------------------------------------------------------
     def _settle_damping(self) -> float:
@@ -284,7 +286,7 @@ class Simulation:
         p.a_n.x.array[:] = 0.0
         p.u.x.array[:] = p.u_n.x.array
         b = self.solver.b
-        compat.assemble_vector_into(b, p.residual_form)
+        p.assemble_residual(b)
         b.scale(-1.0)
         if self._mass_solver is None:
             ksp = PETSc.KSP().create(self.comm)
@@ -375,6 +377,7 @@ class Simulation:
             "newton_iterations": iterations, "dt": dt, "retries": retries,
         }
         self.rows.append(row)
+        self._check_validity(row["alpha"])
         self._adapt_settle_damping(sc.reference_centre[1] - body.centre[1])
         t0 = _time.perf_counter()
         if self.output is not None:
@@ -420,6 +423,46 @@ class Simulation:
         v[:, 1] = velocity[1] - omega * r[:, 0]
         self.audit.external_work += p.kinetic_energy() - kinetic_before
 
+    def _set_validity_angle(self) -> None:
+        """For the "linear" kind, the rotation beyond which its results are not physical: the
+        smaller of two angles (``validity`` in run.json).
+
+        - *strain*: its spurious strain 1 - cos(alpha) (a rigid rotation read with F ~ I, see
+          ``linearised.spurious_rotation_strain``) equals the elastic strain of the settled
+          wheel, taken as its energy-equivalent uniform strain sqrt(U / (2 (lambda + mu) A)).
+        - *moment*: the prestressed wheel turned by alpha keeps its stress unturned; its energy
+          gains -alpha^2/2 int tr(sigma) dA = alpha^2/2 R F_N (the virial of the contact force),
+          a spurious torsional spring R F_N. Its moment alpha R F_N exceeds
+          ``LINEAR_MOMENT_TOLERANCE`` of the friction's capacity kappa R F_N at alpha =
+          LINEAR_MOMENT_TOLERANCE kappa. This first-order error comes first on a driven wheel.
+        """
+        if self.scene.model.kind != "linear":
+            return
+        mat = self.scene.material
+        energy = max(self.rows[-1]["strain_energy"], 0.0)
+        strain = math.sqrt(energy / (2.0 * (mat.lame_lambda + mat.lame_mu) * self.problem.area))
+        self.validity = {"strain": math.acos(max(1.0 - strain, -1.0))}
+        if self.scene.friction.law != "none" and self.rows[-1]["normal_force"] > 0.0:
+            self.validity["moment"] = LINEAR_MOMENT_TOLERANCE * self.scene.friction.coefficient
+        self.validity_angle = min(self.validity.values())
+
+    def _check_validity(self, alpha: float) -> None:
+        """Warn once (rank 0) when the "linear" kind turns past its validity angle."""
+        if self.validity_angle is None or abs(alpha) <= self.validity_angle or self.warnings:
+            return
+        reason = min(self.validity, key=self.validity.get)
+        why = ("the spurious strain of a rigid rotation, 1 - cos(alpha), exceeds the elastic "
+               "strain of the settled wheel" if reason == "strain" else
+               f"its spurious moment alpha R F_N exceeds {LINEAR_MOMENT_TOLERANCE:.0%} of the "
+               f"friction's capacity kappa R F_N")
+        message = (f"model.kind = 'linear': at t = {self.t:.4g} s the wheel has turned "
+                   f"{abs(alpha):.3g} rad, past {self.validity_angle:.3g} rad where {why}; its "
+                   f"results are not physical from here on (use 'linear-corotational' or "
+                   f"'nonlinear')")
+        self.warnings.append(message)
+        if self.comm.rank == 0:
+            logger.warning(message)
+
     def at_rest(self) -> bool:
         """Settled: F_N balances the weight to ``SETTLE_FORCE_TOLERANCE`` and the kinetic
         energy is below ``SETTLE_ENERGY_TOLERANCE`` of W times the sink."""
@@ -455,6 +498,7 @@ class Simulation:
                 logger.warning(self.message)
         p.integrator.settle_damping.value = 0.0
         self.phase = "drive"
+        self._set_validity_angle()
         self.dt = self.scene.time.dt
         speed = self.scene.time.initial_speed
         if speed != 0.0:
@@ -511,6 +555,12 @@ class Simulation:
             "total_weight": self.weight,
             "settle_damping": self.settle_damping,
             "settle_force_imbalance": self.settle_imbalance,
+            "model": self.scene.model.kind,
+            "warnings": list(self.warnings),
+            "validity_angle": self.validity_angle,
+            "validity": dict(self.validity),
+            "matrix_assemblies": self.problem.matrix_assemblies,
+            "factorisations": getattr(self.solver, "factorisations", None),
             "snes_type": self.solver.type,
             "newton": {
                 "steps": st["steps"],
@@ -527,8 +577,10 @@ class Simulation:
                 "assembly": assembly,
                 "solve": solve,
                 "output": self.time_output,
+                "factorisation": self.solver.timers.get("factorisation", 0.0),
                 "total": total,
                 "per_step": (assembly + solve) / steps,
+                "wall_per_step": total / steps,
             },
             "final": {
                 "t": last.get("t"), "speed": last.get("v1"), "omega": last.get("omega"),

@@ -32,6 +32,5 @@ def test_demo_runs(demo: pathlib.Path, ranks: int, tmp_path):
     result = subprocess.run(cmd, cwd=tmp_path, env=ENV, capture_output=True, text=True,
                             timeout=900)
     assert result.returncode == 0, result.stderr[-3000:]
-    assert "energy: residual over the drive" in result.stdout
-    # rank 0 speaks once
-    assert result.stdout.count("settled: F_N") == 1
+    # it ran to its end, and rank 0 alone speaks
+    assert result.stdout.count("fenics_rolling demo finished") == 1

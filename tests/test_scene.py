@@ -161,7 +161,8 @@ BAD_FILES = [
     ("[time]\nrho_inf = 1.5\n", "time.rho_inf = 1.5: must be in [0, 1]"),
     ('[time]\nsettle_damping = "fast"\n', "time.settle_damping = 'fast': must be 'auto'"),
     ("[time]\nsettle_damping = -1\n", "time.settle_damping = -1.0: must be >= 0"),
-    ('[model]\nkind = "linear"\n', "model.kind = 'linear': must be 'nonlinear'"),
+    ('[model]\nkind = "small-strain"\n', "model.kind = 'small-strain': must be one of "
+     "'nonlinear', 'linear', 'linear-corotational'"),
     ('[friction]\nlaw = "coulomb"\n', "friction.law = 'coulomb'"),
     ("[output]\nevery = 0\n", "output.every = 0: must be >= 1"),
     ("[output]\nfields = 1\n", "output.fields = 1: must be true or false"),

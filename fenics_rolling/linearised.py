@@ -1,0 +1,531 @@
+"""The linearised models of Eq. (8): bulk matrices computed once, in the global or the rigid frame.
+
+Two kinds share the mesh, loads, bedding, friction, integrators and diagnostics of the nonlinear
+``RollingProblem``; only the bulk (elastic, viscous, inertial) forces differ.
+
+``"linear"`` is Eq. (8) literally: F ~ I in the global frame, so the elastic and Kelvin–Voigt
+forces are K u and C v with the small-strain stiffness K and C = tau K. A rigid rotation by alpha
+then strains the body by (cos alpha - 1) I: that spurious strain is what makes the kind fail on a
+rolling wheel (see ``spurious_rotation_strain``).
+
+``"linear-corotational"`` is the paper's split chi = eta + u of Eq. (6): with the rigid motion
+eta(X) = D(alpha) (X - X_c) + z fitted to the current positions x (z the mass centre, alpha the
+least-squares angle), the elastic displacement in the frame of eta is
+    u~ = D(alpha)^T (x - z) - (X - X_c),
+its rate u~' = D^T (v - z' - alpha' e_z x (x - z)), and the stress sigma(eta X, u~) of Eq. (7)
+acts through the precomputed K:
+    U = 1/2 u~^T K u~,  Psi = 1/2 u~'^T C u~',  f = P^T D K (u~ + tau u~'),
+with P^T = I - grad(alpha) w^T, w = e_z x (x - z). f is exactly dU/du + dPsi/dv: the extra term
+removes the moment that D K u~ has at finite deformation (w^T f = 0), so a rigidly moving body
+feels no force and the energy audit balances to round-off, at any angle.
+
+Both kinds assemble M and K once per scene (``matrix_assemblies`` counts them), and a step only
+assembles the boundary terms that are nonlinear by nature: bedding, friction and the axle loads
+(the follower moment keeps the full F on the hub). ``CondensedNewton`` solves a step without
+refactorising anything.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import ufl
+from dolfinx import fem
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from fenics_rolling import compat, geometry
+from fenics_rolling.problem import RollingProblem
+from fenics_rolling.scene import Scene
+from fenics_rolling.solver import SolveResult
+
+
+def create_problem(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD) -> RollingProblem:
+    """The problem of the scene's ``model.kind``."""
+    if scene.model.kind == "nonlinear":
+        return RollingProblem(scene, comm)
+    return LinearisedProblem(scene, comm)
+
+
+def rotation(alpha: float) -> np.ndarray:
+    """D(alpha), counter-clockwise."""
+    c, s = math.cos(alpha), math.sin(alpha)
+    return np.array([[c, -s], [s, c]])
+
+
+def perp(x: np.ndarray) -> np.ndarray:
+    """e_z x x for rows x of an (n, 2) array."""
+    return np.column_stack((-x[:, 1], x[:, 0]))
+
+
+def spurious_rotation_strain(alpha: float) -> float:
+    """Strain of a rigid rotation by alpha in the small-strain measure: sym(D - I) = (cos a - 1) I."""
+    return 1.0 - math.cos(alpha)
+
+
+def spurious_rotation_energy(alpha: float, lame_lambda: float, lame_mu: float,
+                             area: float) -> float:
+    """Strain energy of a rigid rotation under the ``"linear"`` kind (J/m, plane strain).
+
+    With eps = -(1 - cos alpha) I: 1/2 (lambda tr(eps)^2 + 2 mu eps:eps) = 2 (lambda + mu)
+    (1 - cos alpha)^2 per unit area.
+    """
+    return 2.0 * (lame_lambda + lame_mu) * spurious_rotation_strain(alpha) ** 2 * area
+
+
+class LinearisedProblem(RollingProblem):
+    """Eq. (8): mass and stiffness matrices once, boundary terms per Newton iteration."""
+
+    def __init__(self, scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
+        self.corotational = scene.model.kind == "linear-corotational"
+        super().__init__(scene, comm)
+        n = self.V.dofmap.index_map.size_local
+        self._X = self.V.tabulate_dof_coordinates()[:n, :2]   # owned nodes, reference
+        self._r0 = self._X - np.asarray(self.mass_centre)
+        self._work2 = self.K.createVecRight()
+        self._force = self.K.createVecRight()
+        self._moment_arm = self.K.createVecRight()
+
+    # -- forms and matrices -------------------------------------------------------------------
+    def _build_residual(self) -> None:
+        c, m = self.params, self.measures
+        phi, trial = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
+        _, u_f, v_f = self._time_levels()
+        contact_terms, hub_terms = self._boundary_terms(u_f, v_f, phi)
+        self.boundary_form = compat.create_form(contact_terms + hub_terms)
+        self.contact_jacobian_form = compat.create_form(
+            ufl.derivative(contact_terms, self.u, trial))
+        eps_u, eps_phi = ufl.sym(ufl.grad(trial)), ufl.sym(ufl.grad(phi))
+        sigma = c.lame_lambda * ufl.tr(eps_u) * ufl.Identity(2) + 2.0 * c.lame_mu * eps_u
+        self.K = self._matrix(ufl.inner(sigma, eps_phi) * m.dx)
+        self._state = self.K.createVecRight()
+
+    def make_solver(self, atol: float):
+        sc = self.scene.solver
+        return CondensedNewton(self, atol=atol, max_iterations=sc.max_iterations)
+
+    # -- the bulk forces ------------------------------------------------------------------------
+    def _owned(self, f: fem.Function) -> np.ndarray:
+        return compat.petsc_vector(f).array_r.reshape(-1, 2)
+
+    def _fit(self, d: np.ndarray):
+        """Rigid motion fitted to the owned displacement rows d: (z, alpha, grad alpha vector)."""
+        vec = self._state
+        vec.array[:] = d.ravel()
+        mass = self._mass
+        z = np.array(self.mass_centre) + np.array([self._vectors["x"].dot(vec),
+                                                   self._vectors["y"].dot(vec)]) / mass
+        c = self._inertia0 + self._vectors["cos"].dot(vec)
+        s = self._vectors["sin"].dot(vec)
+        return z, math.atan2(s, c), (c, s)
+
+    def _grad_alpha(self, cs, out: PETSc.Vec) -> None:
+        """grad alpha = (c grad s - s grad c) / (c^2 + s^2) into ``out``."""
+        c, s = cs
+        norm = c * c + s * s
+        out.array[:] = (c * self._vectors["sin"].array_r - s * self._vectors["cos"].array_r) / norm
+
+    def frame_state(self, d: np.ndarray, v: np.ndarray):
+        """Elastic displacement and rate in the frame of the model, owned rows (n, 2).
+
+        "linear": (d, v). "linear-corotational": (u~, u~') of the module docstring, with the
+        rotation D(alpha), the moment arms w = e_z x (x - z) and the fit (c, s) for grad alpha.
+        """
+        if not self.corotational:
+            return d, v, None
+        z, alpha, cs = self._fit(d)
+        D = rotation(alpha)
+        y = self._X + d - z
+        w = perp(y)
+        self._state.array[:] = v.ravel()
+        zdot = np.array([self._vectors["x"].dot(self._state),
+                         self._vectors["y"].dot(self._state)]) / self._mass
+        c, s = cs
+        sdot, cdot = self._vectors["sin"].dot(self._state), self._vectors["cos"].dot(self._state)
+        alpha_dot = (c * sdot - s * cdot) / (c * c + s * s)
+        u_el = y @ D - self._r0                    # rows: D^T (x - z) - (X - X_c)
+        u_rate = (v - zdot - alpha_dot * w) @ D
+        return u_el, u_rate, (D, w, cs)
+
+    def bulk_force(self, d: np.ndarray, v: np.ndarray, out: PETSc.Vec) -> None:
+        """Elastic plus Kelvin–Voigt force at (d, v) (owned rows) into ``out``."""
+        u_el, u_rate, frame = self.frame_state(d, v)
+        tau = float(self.params.retardation_time.value)
+        self._state.array[:] = (u_el + tau * u_rate).ravel()
+        self.K.mult(self._state, out)
+        if frame is None:
+            return
+        D, w, cs = frame
+        arr = out.array.reshape(-1, 2)
+        arr[:] = arr @ D.T                          # rows: D K (u~ + tau u~')
+        self._moment_arm.array[:] = w.ravel()
+        moment = self._moment_arm.dot(out)
+        self._grad_alpha(cs, self._work2)
+        out.axpy(-moment, self._work2)              # P^T: no moment about z
+
+    def assemble_residual(self, b: PETSc.Vec) -> None:
+        """Residual of Eq. (8) with the generalised-alpha levels of ``forms`` (same as nonlinear)."""
+        it = self.integrator
+        dt, beta, gamma = (float(x.value) for x in (it.dt, it.beta, it.gamma))
+        alpha_m, alpha_f = float(it.alpha_m.value), float(it.alpha_f.value)
+        u, u_n, v_n, a_n = (self._owned(f) for f in (self.u, self.u_n, self.v_n, self.a_n))
+        a = (u - u_n - dt * v_n) / (beta * dt * dt) - (1.0 - 2.0 * beta) / (2.0 * beta) * a_n
+        v = v_n + dt * ((1.0 - gamma) * a_n + gamma * a)
+        a_m = (1.0 - alpha_m) * a + alpha_m * a_n
+        d_f = (1.0 - alpha_f) * u + alpha_f * u_n
+        v_f = (1.0 - alpha_f) * v + alpha_f * v_n
+        compat.assemble_vector_into(b, self.boundary_form)
+        self.bulk_force(d_f, v_f, self._force)
+        b.axpy(1.0, self._force)
+        settle = float(it.settle_damping.value)
+        self._state.array[:] = (float(it.inertia.value) * a_m + settle * v_f).ravel()
+        self._M_total.mult(self._state, self._force)
+        b.axpy(1.0, self._force)
+        b.axpy(float(self.loads.gravity.value), self._vectors["gravity"])
+
+    def tangent_coefficients(self) -> tuple[float, float]:
+        """(a_M, a_K) of the bulk tangent a_M M + a_K K at the integrator's current values.
+
+        The settle damping is left out: it changes every settle step ("auto") and adds only
+        c gamma dt / (1 + c gamma dt) ~ 0.1 of a_M, so the settle converges linearly at about
+        that rate instead of refactorising each step.
+        """
+        it = self.integrator
+        dt, beta, gamma = (float(x.value) for x in (it.dt, it.beta, it.gamma))
+        alpha_m, alpha_f = float(it.alpha_m.value), float(it.alpha_f.value)
+        tau = float(self.params.retardation_time.value)
+        a_mass = float(it.inertia.value) * (1.0 - alpha_m) / (beta * dt * dt)
+        return a_mass, (1.0 - alpha_f) * (1.0 + gamma * tau / (beta * dt))
+
+    def frame_rotation(self) -> np.ndarray:
+        """D(alpha) of the current unknown at the force level (identity for "linear")."""
+        if not self.corotational:
+            return np.eye(2)
+        alpha_f = float(self.integrator.alpha_f.value)
+        d = (1.0 - alpha_f) * self._owned(self.u) + alpha_f * self._owned(self.u_n)
+        return rotation(self._fit(d)[1])
+
+    # -- diagnostics ----------------------------------------------------------------------------
+    def _energy_form(self, x: np.ndarray) -> float:
+        """x^T K x for owned rows x."""
+        self._state.array[:] = x.ravel()
+        self.K.mult(self._state, self._force)
+        return self._force.dot(self._state)
+
+    def scalar(self, name: str) -> float:
+        """As ``RollingProblem.scalar``; the strain energy and the viscous power are the ones of
+        the linearised model: 1/2 u~^T K u~ and tau u~'^T K u~' at the stored state."""
+        if name not in ("strain_energy", "viscous_power"):
+            return super().scalar(name)
+        u_el, u_rate, _ = self.frame_state(self._owned(self.u_n), self._owned(self.v_n))
+        if name == "strain_energy":
+            return 0.5 * self._energy_form(u_el)
+        return float(self.params.retardation_time.value) * self._energy_form(u_rate)
+
+
+def tread_dofs(problem: LinearisedProblem, comm: MPI.Comm) -> np.ndarray:
+    """Global dof numbers (x and y of each node, sorted) of every node on the tread."""
+    imap = problem.V.dofmap.index_map
+    facets = problem.wheel.facet_tags.find(geometry.TREAD)
+    local = fem.locate_dofs_topological(problem.V, problem.msh.topology.dim - 1, facets)
+    owned = np.sort(local[local < imap.size_local])
+    nodes = imap.local_to_global(owned.astype(np.int32))
+    nodes = np.unique(np.concatenate(comm.allgather(nodes)))
+    return np.column_stack((2 * nodes, 2 * nodes + 1)).ravel()
+
+
+class BulkFactor:
+    """A factorised bulk matrix A (distributed), its solves and its tread compliance.
+
+    Backends (PETSc option ``-rolling_bulk_factor``):
+    - ``"redundant"`` (default): every rank holds a sequential copy of A factorised by PETSc's
+      LU with AMD ordering; a solve gathers the right-hand side, solves locally and keeps the
+      owned part. At the sizes of a 2D wheel this solve is 4-5x faster than a distributed MUMPS
+      solve (0.65 against 3.1 ms serially and 3.9 ms on 2 ranks, 9.4k dofs; benchmarks/README.md),
+      and the factorisation is done a handful of times per run.
+    - ``"mumps"``: the distributed MUMPS factorisation, for meshes too large to copy.
+    """
+
+    BLOCK = 256
+
+    def __init__(self, A: PETSc.Mat, comm: MPI.Comm, backend: str):
+        self.comm = comm
+        self.backend = backend
+        self.range = A.getOwnershipRange()
+        if backend == "redundant":
+            self._counts = np.array(comm.allgather(self.range[1] - self.range[0]))
+            self.matrix = self._sequential_copy(A) if comm.size > 1 else A
+            self._x_seq = self.matrix.createVecRight()
+            self._b_seq = self.matrix.createVecLeft()
+            kcomm = MPI.COMM_SELF
+        elif backend == "mumps":
+            self.matrix = A
+            kcomm = comm
+        else:
+            raise ValueError(f"-rolling_bulk_factor {backend}: must be 'redundant' or 'mumps'")
+        ksp = PETSc.KSP().create(kcomm)
+        ksp.setOperators(self.matrix)
+        ksp.setType("preonly")
+        pc = ksp.getPC()
+        pc.setType("lu")
+        if backend == "redundant":
+            pc.setFactorSolverType("petsc")
+            pc.setFactorOrdering("amd")
+        else:
+            pc.setFactorSolverType("mumps")
+        ksp.setUp()
+        self.ksp = ksp
+
+    def _sequential_copy(self, A: PETSc.Mat) -> PETSc.Mat:
+        indptr, cols, vals = A.getValuesCSR()
+        parts = self.comm.allgather((indptr, cols, vals))
+        offsets = np.cumsum([0] + [p[0][-1] for p in parts])
+        indptr = np.concatenate([parts[0][0][:1]] + [p[0][1:] + o
+                                                      for p, o in zip(parts, offsets)])
+        cols = np.concatenate([p[1] for p in parts])
+        vals = np.concatenate([p[2] for p in parts])
+        n = A.getSize()[0]
+        return PETSc.Mat().createAIJ([n, n], csr=(indptr.astype(PETSc.IntType),
+                                                  cols.astype(PETSc.IntType), vals),
+                                     comm=MPI.COMM_SELF)
+
+    def solve(self, b: PETSc.Vec, x: PETSc.Vec) -> None:
+        """x = A^-1 b (distributed vectors)."""
+        if self.backend != "redundant" or self.comm.size == 1:
+            self.ksp.solve(b, x)
+            return
+        self.comm.Allgatherv(b.array_r, (self._b_seq.array, self._counts))
+        self.ksp.solve(self._b_seq, self._x_seq)
+        x.array[:] = self._x_seq.array_r[self.range[0]:self.range[1]]
+
+    def compliance(self, dofs: np.ndarray, columns: np.ndarray) -> np.ndarray:
+        """Columns ``columns`` of G = P A^-1 P^T for the global dofs ``dofs``, on every rank."""
+        n, m = len(dofs), len(columns)
+        factor = self.ksp.getPC().getFactorMatrix()
+        sequential = self.backend == "redundant" or self.comm.size == 1
+        kcomm = MPI.COMM_SELF if sequential else self.comm
+        rstart, rend = (0, factor.getSize()[0]) if sequential else self.range
+        mine = np.flatnonzero((dofs >= rstart) & (dofs < rend))
+        rows = np.empty((len(mine), m))
+        for start in range(0, m, self.BLOCK):
+            block = columns[start:start + self.BLOCK]
+            B = PETSc.Mat().createDense([[rend - rstart, PETSc.DECIDE],
+                                         [PETSc.DECIDE, len(block)]], comm=kcomm)
+            B.setUp()
+            for j, col in enumerate(block):
+                if rstart <= dofs[col] < rend:
+                    B.setValue(dofs[col], j, 1.0)
+            B.assemble()
+            X = B.duplicate()
+            factor.matSolve(B, X)
+            rows[:, start:start + len(block)] = X.getDenseArray()[dofs[mine] - rstart]
+            B.destroy()
+            X.destroy()
+        if sequential:
+            return rows
+        G = np.empty((n, m))
+        for where, values in self.comm.allgather((mine, rows)):
+            G[where] = values
+        return G
+
+    def destroy(self) -> None:
+        self.ksp.destroy()
+        if self.backend == "redundant" and self.comm.size > 1:
+            self.matrix.destroy()
+
+
+class CondensedNewton:
+    """Newton for the linearised kinds with a stored factorisation and exact contact condensation.
+
+    The tangent of a step is T = D A D^T + Kc with the bulk part A = a_M M + a_K K (D the rotation
+    of the frame, nodewise; M is invariant under it) and the contact Jacobian Kc, which lives on
+    the few tread dofs in contact. A is factorised once per (dt, integrator) and its tread
+    compliance G = P A^-1 P^T kept; each iteration then solves T dx = r exactly (Woodbury) with
+    two solves with the stored factors and one small dense system:
+        r_b = D^T r,  y = A^-1 r_b,  (I + Kc_b G_cc) l = Kc_b y_c,  dx = D A^-1 (r_b - P_c^T l),
+    Kc_b = D^T Kc D on the contact dofs c. The contact (the stiff part: sticking friction is
+    ~1e3 times stiffer than the wheel) converges quadratically; what is left out of T (the
+    rotation's dependence on u, the follower moment's load stiffness; the settle damping, see
+    ``LinearisedProblem.tangent_coefficients``) is of the order of the strain, so the rate is
+    linear with a small factor. A is factorised once per time step size (a few are cached for
+    the adaptive steps).
+    """
+
+    CACHE = 4
+    #: Step sizes this close (relative) share a factorisation: the end of a phase cuts dt by
+    #: round-off only.
+    SAME_STEP = 1e-6
+    MAX_BACKTRACKS = 6
+
+    def __init__(self, problem: LinearisedProblem, *, atol: float, max_iterations: int,
+                 rtol: float = 1e-10):
+        self.problem = problem
+        self.comm = problem.comm
+        self.atol, self.rtol, self.max_iterations = atol, rtol, max_iterations
+        self.b = compat.assemble_vector_new(problem.boundary_form)   # ghosted, for assembly
+        self._rb = problem.K.createVecLeft()
+        self._y = problem.K.createVecLeft()
+        self._u_start = problem.K.createVecLeft()
+        self.Kc = compat.create_matrix(problem.contact_jacobian_form)
+        self._factors: list[dict] = []
+        self.tread = tread_dofs(problem, self.comm)
+        self._on_tread = np.zeros(problem.num_dofs, dtype=bool)
+        self._on_tread[self.tread] = True
+        options = PETSc.Options()
+        self.backend = options.getString("rolling_bulk_factor", "redundant")
+        self.timers = {"assembly": 0.0, "solve": 0.0, "factorisation": 0.0}
+        self.reasons: dict[int, int] = {}
+        self.factorisations = 0
+        self.monitor = options.hasName("rolling_snes_monitor")
+        self.history: list[float] = []
+
+    @property
+    def type(self) -> str:
+        return "condensed-newton"
+
+    # -- factorisations -------------------------------------------------------------------------
+    def _factor(self) -> dict:
+        a_mass, a_stiff = self.problem.tangent_coefficients()
+        for entry in self._factors:
+            if (math.isclose(entry["a_mass"], a_mass, rel_tol=self.SAME_STEP)
+                    and math.isclose(entry["a_stiff"], a_stiff, rel_tol=self.SAME_STEP)):
+                return entry
+        t = PETSc.Log.getTime()
+        p = self.problem
+        A = p.K.duplicate(copy=True)
+        A.scale(a_stiff)
+        A.axpy(a_mass, p.mass_matrix, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        factor = BulkFactor(A, self.comm, self.backend)
+        n = len(self.tread)
+        entry = {"a_mass": a_mass, "a_stiff": a_stiff, "factor": factor, "A": A,
+                 "G": np.empty((n, n)), "known": np.zeros(n, dtype=bool)}
+        self._factors.insert(0, entry)
+        for old in self._factors[self.CACHE:]:
+            self._release(old)
+        del self._factors[self.CACHE:]
+        self.factorisations += 1
+        self.timers["factorisation"] += PETSc.Log.getTime() - t
+        return entry
+
+    @staticmethod
+    def _release(entry: dict) -> None:
+        entry["factor"].destroy()
+        entry["A"].destroy()
+
+    # -- the contact block ----------------------------------------------------------------------
+    def _contact_block(self):
+        """Kc on the tread dofs in contact, gathered on every rank: (positions in G, dense)."""
+        compat.assemble_matrix_into(self.Kc, self.problem.contact_jacobian_form)
+        indptr, cols, vals = self.Kc.getValuesCSR()
+        rstart = self.Kc.getOwnershipRange()[0]
+        rows = np.repeat(np.arange(len(indptr) - 1) + rstart, np.diff(indptr))
+        keep = vals != 0.0
+        triplets = (rows[keep], cols[keep], vals[keep])
+        rows, cols, vals = (np.concatenate(x) for x in zip(*self.comm.allgather(triplets)))
+        on_tread = self._on_tread[rows] & self._on_tread[cols]
+        rows, cols, vals = rows[on_tread], cols[on_tread], vals[on_tread]
+        nodes = np.unique(np.concatenate((rows // 2, cols // 2)))
+        active = np.column_stack((2 * nodes, 2 * nodes + 1)).ravel()
+        dense = np.zeros((len(active), len(active)))
+        np.add.at(dense, (np.searchsorted(active, rows), np.searchsorted(active, cols)), vals)
+        return active, dense
+
+    def _gather(self, vec: PETSc.Vec, dofs: np.ndarray) -> np.ndarray:
+        """Values of a distributed vector at global dofs, on every rank."""
+        rstart, rend = vec.getOwnershipRange()
+        mine = (dofs >= rstart) & (dofs < rend)
+        values = np.zeros(len(dofs))
+        values[mine] = vec.array_r[dofs[mine] - rstart]
+        return self.comm.allreduce(values, op=MPI.SUM)
+
+    # -- the iteration --------------------------------------------------------------------------
+    def _rotate(self, vec: PETSc.Vec, D: np.ndarray) -> None:
+        arr = vec.array.reshape(-1, 2)
+        arr[:] = arr @ D.T
+
+    def _complete(self, entry: dict, positions: np.ndarray) -> None:
+        """Compute the columns of G that the contact set needs and were not computed yet."""
+        missing = positions[~entry["known"][positions]]
+        if len(missing) == 0:
+            return
+        t = PETSc.Log.getTime()
+        entry["G"][:, missing] = entry["factor"].compliance(self.tread, missing)
+        entry["known"][missing] = True
+        self.timers["factorisation"] += PETSc.Log.getTime() - t
+
+    def _step(self, entry: dict, D: np.ndarray) -> None:
+        """Solve T dx = b for the Newton correction, into ``self._y`` (global frame)."""
+        factor, G = entry["factor"], entry["G"]
+        self.b.copy(self._rb)
+        self._rotate(self._rb, D.T)
+        t = PETSc.Log.getTime()
+        active, Kc = self._contact_block()
+        self.timers["assembly"] += PETSc.Log.getTime() - t
+        factor.solve(self._rb, self._y)
+        if len(active):
+            n = len(active) // 2
+            blocks = Kc.reshape(n, 2, n, 2)               # D^T (2x2 node block) D
+            Kc_b = np.einsum("ji,ajbk,kl->aibl", D, blocks, D).reshape(2 * n, 2 * n)
+            pos = np.searchsorted(self.tread, active)
+            self._complete(entry, pos)
+            y_c = self._gather(self._y, active)
+            lam = np.linalg.solve(np.eye(len(active)) + Kc_b @ G[np.ix_(pos, pos)], Kc_b @ y_c)
+            rstart, rend = self._rb.getOwnershipRange()
+            mine = (active >= rstart) & (active < rend)
+            self._rb.array[active[mine] - rstart] -= lam[mine]
+            factor.solve(self._rb, self._y)
+        self._rotate(self._y, D)
+
+    def _residual(self) -> float:
+        t = PETSc.Log.getTime()
+        self.problem.assemble_residual(self.b)
+        self.timers["assembly"] += PETSc.Log.getTime() - t
+        return self.b.norm()
+
+    def solve(self) -> SolveResult:
+        """Solve from the current content of ``u`` (the predictor); ``u`` holds the result.
+
+        Each correction is backtracked (halved up to ``MAX_BACKTRACKS`` times) until the
+        residual norm decreases: the arctan friction is flat at large slip, and a full step can
+        throw a tread point across the stick region and back (PETSc's SNES does the same with
+        its line search or trust region in the nonlinear kind).
+        """
+        t0 = PETSc.Log.getTime()
+        p = self.problem
+        u = compat.petsc_vector(p.u)
+        entry = self._factor()
+        norm = norm0 = self._residual()
+        self.history = [norm]
+        iterations, converged = 0, False
+        while True:
+            if self.monitor and self.comm.rank == 0:
+                print(f"    {iterations:2d} condensed Newton residual norm {norm:.6e}")
+            if norm <= self.atol or norm <= self.rtol * norm0:
+                converged = True
+                break
+            if iterations >= self.max_iterations or not math.isfinite(norm):
+                break
+            self._step(entry, p.frame_rotation())
+            u.copy(self._u_start)
+            step = 1.0
+            for _ in range(self.MAX_BACKTRACKS + 1):
+                self._u_start.copy(u)
+                u.axpy(-step, self._y)
+                u.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+                trial = self._residual()
+                if trial < (1.0 - 1e-4 * step) * norm:
+                    break
+                step *= 0.5
+            norm = trial
+            self.history.append(norm)
+            iterations += 1
+        reason = (2 if norm <= self.atol else 3) if converged else -5
+        self.reasons[reason] = self.reasons.get(reason, 0) + 1
+        self.timers["solve"] += PETSc.Log.getTime() - t0
+        return SolveResult(converged, iterations, reason, norm)
+
+    def destroy(self) -> None:
+        for entry in self._factors:
+            self._release(entry)
+        self.Kc.destroy()
