@@ -50,6 +50,7 @@ test-serial: setup
 
 benchmark: setup
 	$(PY) benchmarks/bench_default.py
+	$(PY) benchmarks/bench_linear_vs_nonlinear.py
 
 clean:
 	rm -rf $(VENV) results *.egg-info

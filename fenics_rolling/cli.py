@@ -1,8 +1,9 @@
-"""Command line: ``fenics-rolling run|check``.
+"""Command line: ``fenics-rolling run|check|compare``.
 
     fenics-rolling run [SCENE.toml] [--out DIR] [--set section.key=value ...] [--force]
                        [PETSc options, e.g. -rolling_snes_monitor]
     fenics-rolling check SCENE.toml [--set ...]
+    fenics-rolling compare DIR [DIR ...] --out FOLDER [--force]
 
 Exit status: 0 completed, 2 bad input (one line on stderr, no traceback), 3 diverged,
 130 interrupted (Ctrl-C / SIGTERM). Works under ``mpirun -n N``; only rank 0 prints.

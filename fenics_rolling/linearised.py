@@ -341,15 +341,16 @@ class CondensedNewton:
     The tangent of a step is T = D A D^T + Kc with the bulk part A = a_M M + a_K K (D the rotation
     of the frame, nodewise; M is invariant under it) and the contact Jacobian Kc, which lives on
     the few tread dofs in contact. A is factorised once per (dt, integrator) and its tread
-    compliance G = P A^-1 P^T kept; each iteration then solves T dx = r exactly (Woodbury) with
-    two solves with the stored factors and one small dense system:
+    compliance G = P A^-1 P^T (P: all tread dofs) filled in column by column as tread nodes
+    first come into contact (``_complete``); each iteration then solves T dx = r exactly
+    (Woodbury) with two solves with the stored factor and one small dense system:
         r_b = D^T r,  y = A^-1 r_b,  (I + Kc_b G_cc) l = Kc_b y_c,  dx = D A^-1 (r_b - P_c^T l),
     Kc_b = D^T Kc D on the contact dofs c. The contact (the stiff part: sticking friction is
     ~1e3 times stiffer than the wheel) converges quadratically; what is left out of T (the
     rotation's dependence on u, the follower moment's load stiffness; the settle damping, see
     ``LinearisedProblem.tangent_coefficients``) is of the order of the strain, so the rate is
-    linear with a small factor. A is factorised once per time step size (a few are cached for
-    the adaptive steps).
+    linear with a small factor. Each correction is backtracked until the residual norm falls.
+    A is factorised once per time step size (a few are cached for the adaptive steps).
     """
 
     CACHE = 4
