@@ -60,7 +60,7 @@ def perp(x: np.ndarray) -> np.ndarray:
 
 
 def spurious_rotation_strain(alpha: float) -> float:
-    """Strain of a rigid rotation by alpha in the small-strain measure: sym(D - I) = (cos a - 1) I."""
+    """Size of the small strain of a rigid rotation by alpha: sym(D - I) = (cos a - 1) I."""
     return 1.0 - math.cos(alpha)
 
 
@@ -165,7 +165,7 @@ class LinearisedProblem(RollingProblem):
         out.axpy(-moment, self._work2)              # P^T: no moment about z
 
     def assemble_residual(self, b: PETSc.Vec) -> None:
-        """Residual of Eq. (8) with the generalised-alpha levels of ``forms`` (same as nonlinear)."""
+        """Residual of Eq. (8) with the generalised-alpha levels of ``forms``, as nonlinear."""
         it = self.integrator
         dt, beta, gamma = (float(x.value) for x in (it.dt, it.beta, it.gamma))
         alpha_m, alpha_f = float(it.alpha_m.value), float(it.alpha_f.value)

@@ -8,8 +8,14 @@ import pytest
 
 from conftest import annulus_mass, annulus_polar_inertia, column, simulation, slope
 
+#: The kinds these closed forms hold for: "linear" turns its stress with the body only to first
+#: order (tests/test_linearised.py shows where it departs). The corotational kind's projection
+#: keeps the moment of its internal forces zero, so the free spin checks it too.
+KINDS = ("nonlinear", "linear-corotational")
 
-def test_small_moment_rolls_without_slip():
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_small_moment_rolls_without_slip(kind):
     """Stiff wheel, high friction, small moment: a = M R / (J + m R^2).
 
     Tolerance 1 % (measured: 0.07 %): the loaded radius is R - delta with delta / R = 0.1 %; the
@@ -18,7 +24,8 @@ def test_small_moment_rolls_without_slip():
     averages the contact vibrations.
     """
     M = 150.0
-    sim = simulation("material.young_modulus=1e9", "material.retardation_time=0.0",
+    sim = simulation(f"model.kind={kind}",
+                     "material.young_modulus=1e9", "material.retardation_time=0.0",
                      "bedding.modulus=1e9", "friction.coefficient=1.0", f"loads.moment={M}",
                      "loads.axle_force=0.0",
                      "time.settle_time=0.1", "loads.ramp_time=0.03", "time.drive_time=0.25")
@@ -37,8 +44,9 @@ def test_small_moment_rolls_without_slip():
     assert z1[-1] - z1[0] == pytest.approx(rolled, rel=1e-2)
 
 
+@pytest.mark.parametrize("kind", KINDS)
 @pytest.mark.parametrize("case", ["towed", "braked"])
-def test_towed_and_braked_wheels_roll_at_the_analytic_acceleration(case):
+def test_towed_and_braked_wheels_roll_at_the_analytic_acceleration(case, kind):
     """Rolling without slip (stiff wheel, high friction):
     towed by F_Z: m a = F_Z + F_T, J a / R = -F_T R  =>  a = F_Z / (m + J / R^2);
     pushed to V and braked by B: a = -B R / (J + m R^2) while it turns.
@@ -53,7 +61,8 @@ def test_towed_and_braked_wheels_roll_at_the_analytic_acceleration(case):
     """
     load = ["loads.axle_force=400.0"] if case == "towed" else \
         ["loads.braking_moment=150.0", "time.initial_speed=0.6"]
-    sim = simulation("material.young_modulus=1e9", "material.retardation_time=0.0",
+    sim = simulation(f"model.kind={kind}",
+                     "material.young_modulus=1e9", "material.retardation_time=0.0",
                      "bedding.modulus=1e9", "friction.coefficient=1.0", "loads.moment=0.0",
                      "loads.axle_force=0.0",
                      "time.settle_time=0.1", "loads.ramp_time=0.03", "time.drive_time=0.25",
@@ -70,7 +79,8 @@ def test_towed_and_braked_wheels_roll_at_the_analytic_acceleration(case):
     assert slope(t, v) == pytest.approx(expected, rel=1e-2)
 
 
-def test_large_moment_slides_at_coulomb_acceleration():
+@pytest.mark.parametrize("kind", KINDS)
+def test_large_moment_slides_at_coulomb_acceleration(kind):
     """Moment far above kappa N R: the wheel spins and the centre accelerates at a = kappa N / m.
 
     Momentum balance makes m a = F_T exactly; F_T = kappa N (2/pi) arctan(|s|/nu) with |s| of
@@ -78,7 +88,7 @@ def test_large_moment_slides_at_coulomb_acceleration():
     0.26 %).
     """
     kappa = 0.3
-    sim = simulation(f"friction.coefficient={kappa}", "loads.moment=2000.0",
+    sim = simulation(f"model.kind={kind}", f"friction.coefficient={kappa}", "loads.moment=2000.0",
                      "loads.axle_force=0.0", "time.settle_time=0.15", "loads.ramp_time=0.02",
                      "time.drive_time=0.15")
     sim.run()
@@ -92,7 +102,8 @@ def test_large_moment_slides_at_coulomb_acceleration():
 
 
 @pytest.mark.mpi
-def test_free_spin_keeps_angular_momentum():
+@pytest.mark.parametrize("kind", KINDS)
+def test_free_spin_keeps_angular_momentum(kind):
     """A wheel spinning in free space with Kelvin-Voigt damping keeps its angular momentum.
 
     The spin starts from the unstretched wheel, so a centrifugal breathing mode is excited and
@@ -103,7 +114,8 @@ def test_free_spin_keeps_angular_momentum():
     conserving; its error here is O(dt^2) on the breathing mode.
     """
     omega0 = 20.0
-    sim = simulation("loads.gravity=0.0", "loads.axle_load=0.0", "loads.moment=0.0",
+    sim = simulation(f"model.kind={kind}", "loads.gravity=0.0", "loads.axle_load=0.0",
+                     "loads.moment=0.0",
                      "loads.axle_force=0.0", "wheel.initial_gap=1.0", "loads.ramp_time=0.0",
                      "time.settle_time=0.002", "material.retardation_time=5e-3",
                      "time.drive_time=0.32")
@@ -167,12 +179,13 @@ def test_free_rolling_wheel_comes_to_rest():
     assert kinetic[-1] < 1e-2 * np.max(kinetic)
 
 
-def test_energy_audit_balances_over_the_drive():
+@pytest.mark.parametrize("kind", KINDS)
+def test_energy_audit_balances_over_the_drive(kind):
     """Driven soft wheel with stick/slip: the energy residual over the drive phase stays within
     1 % of the work the axle moment puts in (the issue's bound). What remains is the
     O(dt^2) error of the trapezoidal time integrals and the numerical dissipation of
     generalised-alpha (rho_inf = 0.8) on the contact vibrations."""
-    sim = simulation("time.drive_time=0.3")
+    sim = simulation(f"model.kind={kind}", "time.drive_time=0.3")
     sim.run()
     t, moment = column(sim, "moment", "drive")
     _, omega = column(sim, "omega", "drive")

@@ -3,11 +3,13 @@
 import pytest
 
 from conftest import annulus_mass, simulation
+from fenics_rolling.scene import MODEL_KINDS
 from fenics_rolling.simulation import rigid_winkler_half_width
 
 
 @pytest.mark.mpi
-def test_settled_wheel_carries_its_weight():
+@pytest.mark.parametrize("kind", MODEL_KINDS)
+def test_settled_wheel_carries_its_weight(kind):
     """After the settle phase F_N = (m + m_axle) g + F_G and F_T = 0, at rest.
 
     Tolerance 1e-3 relative (the issue's). The weight here comes from the analytic annulus mass
@@ -16,7 +18,7 @@ def test_settled_wheel_carries_its_weight():
     creeps at |s| << nu (regularised friction) and the settle damping's drag on that creep is
     ~1e-4 of the weight, well inside the tolerance.
     """
-    sim = simulation("loads.axle_mass=40.0", "time.drive_time=0.0")
+    sim = simulation(f"model.kind={kind}", "loads.axle_mass=40.0", "time.drive_time=0.0")
     sim.settle()
     loads = sim.scene.loads
     weight = (annulus_mass(sim) + loads.axle_mass) * loads.gravity + loads.axle_load
