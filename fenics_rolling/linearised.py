@@ -16,8 +16,10 @@ its rate u~' = D^T (v - z' - alpha' e_z x (x - z)), and the stress sigma(eta X, 
 acts through the precomputed K:
     U = 1/2 u~^T K u~,  Psi = 1/2 u~'^T C u~',  f = P^T D K (u~ + tau u~'),
 with P^T = I - grad(alpha) w^T, w = e_z x (x - z). f is exactly dU/du + dPsi/dv: the extra term
-removes the moment that D K u~ has at finite deformation (w^T f = 0), so a rigidly moving body
-feels no force and the energy audit balances to round-off, at any angle.
+removes the moment that D K u~ has at finite deformation (w^T f = 0): a rigidly moving body
+feels no force at any angle, the internal forces keep the angular momentum, and the energy
+audit's strain energy and viscous power are those of the forces (it closes as in the nonlinear
+kind, to the time-discretisation error).
 
 Both kinds assemble M and K once per scene (``matrix_assemblies`` counts them), and a step only
 assembles the boundary terms that are nonlinear by nature: bedding, friction and the axle loads
@@ -187,9 +189,9 @@ class LinearisedProblem(RollingProblem):
     def tangent_coefficients(self) -> tuple[float, float]:
         """(a_M, a_K) of the bulk tangent a_M M + a_K K at the integrator's current values.
 
-        The settle damping is left out: it changes every settle step ("auto") and adds only
-        c gamma dt / (1 + c gamma dt) ~ 0.1 of a_M, so the settle converges linearly at about
-        that rate instead of refactorising each step.
+        The settle damping is left out: it changes every settle step ("auto") and would add
+        c gamma dt (1 - alpha_f) / (1 - alpha_m) ~ 0.1 of a_M, so the settle converges linearly
+        at about that rate instead of refactorising each step.
         """
         it = self.integrator
         dt, beta, gamma = (float(x.value) for x in (it.dt, it.beta, it.gamma))
@@ -213,6 +215,28 @@ class LinearisedProblem(RollingProblem):
         self.K.mult(self._state, self._force)
         return self._force.dot(self._state)
 
+    def turned_energy(self, alpha: float) -> float:
+        """Strain energy of the stored state turned rigidly by alpha about its mass centre.
+
+        Invariant for the corotational kind; for "linear" it grows with alpha (see
+        ``spurious_rotation_stiffness``).
+        """
+        d = self._owned(self.u_n)
+        z = self._fit(d)[0]
+        turned = (self._X + d - z) @ rotation(alpha).T + z - self._X
+        u_el, _, _ = self.frame_state(turned, np.zeros_like(turned))
+        return 0.5 * self._energy_form(u_el)
+
+    def spurious_rotation_stiffness(self, step: float = 1e-4) -> float:
+        """d^2 U / d alpha^2 of the stored state turned rigidly (N m/m per rad), by a central
+        difference: the torsional spring that the "linear" kind's stress, left unturned, puts on
+        a prestressed wheel. It is about R F_N (-int tr(sigma) dA, the virial of the contact
+        force), plus the settled ring's local rotations read as volumetric strain (~0.5 R F_N
+        more on the soft default tyre; it scales as 1/E). The step is small enough that the
+        spurious strain's own alpha^4 energy adds only (lambda + mu) A step^2."""
+        energies = [self.turned_energy(a) for a in (-step, 0.0, step)]
+        return (energies[0] - 2.0 * energies[1] + energies[2]) / step**2
+
     def scalar(self, name: str) -> float:
         """As ``RollingProblem.scalar``; the strain energy and the viscous power are the ones of
         the linearised model: 1/2 u~^T K u~ and tau u~'^T K u~' at the stored state."""
@@ -229,8 +253,8 @@ def tread_dofs(problem: LinearisedProblem, comm: MPI.Comm) -> np.ndarray:
     imap = problem.V.dofmap.index_map
     facets = problem.wheel.facet_tags.find(geometry.TREAD)
     local = fem.locate_dofs_topological(problem.V, problem.msh.topology.dim - 1, facets)
-    owned = np.sort(local[local < imap.size_local])
-    nodes = imap.local_to_global(owned.astype(np.int32))
+    # ghosts included: a node owned by one rank may lie on tread facets of another's cells only
+    nodes = imap.local_to_global(np.asarray(local, dtype=np.int32))
     nodes = np.unique(np.concatenate(comm.allgather(nodes)))
     return np.column_stack((2 * nodes, 2 * nodes + 1)).ravel()
 
@@ -388,6 +412,9 @@ class CondensedNewton:
     # -- factorisations -------------------------------------------------------------------------
     def _factor(self) -> dict:
         a_mass, a_stiff = self.problem.tangent_coefficients()
+        if a_mass <= 0.0:
+            raise ValueError("the condensed Newton solves dynamic steps only: with no inertia "
+                             "the bulk matrix has the rigid-body modes in its null space")
         for entry in self._factors:
             if (math.isclose(entry["a_mass"], a_mass, rel_tol=self.SAME_STEP)
                     and math.isclose(entry["a_stiff"], a_stiff, rel_tol=self.SAME_STEP)):
@@ -509,19 +536,23 @@ class CondensedNewton:
                 break
             self._step(entry, p.frame_rotation())
             u.copy(self._u_start)
-            step = 1.0
+            step, decreased = 1.0, False
             for _ in range(self.MAX_BACKTRACKS + 1):
                 self._u_start.copy(u)
                 u.axpy(-step, self._y)
                 u.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
                 trial = self._residual()
                 if trial < (1.0 - 1e-4 * step) * norm:
+                    decreased = True
                     break
                 step *= 0.5
             norm = trial
             self.history.append(norm)
             iterations += 1
-        reason = (2 if norm <= self.atol else 3) if converged else -5
+            if not decreased:      # as SNES's DIVERGED_LINE_SEARCH: the step is retried
+                break
+        reason = (2 if norm <= self.atol else 3) if converged else (
+            -5 if iterations >= self.max_iterations else -6)
         self.reasons[reason] = self.reasons.get(reason, 0) + 1
         self.timers["solve"] += PETSc.Log.getTime() - t0
         return SolveResult(converged, iterations, reason, norm)

@@ -52,8 +52,8 @@ SETTLE_FORCE_TOLERANCE = 1e-3
 SETTLE_ENERGY_TOLERANCE = 1e-6
 #: The settle phase lasts at most this many times time.settle_time.
 SETTLE_EXTENSION = 4.0
-#: The "linear" kind warns when its spurious moment exceeds this fraction of the friction's
-#: capacity (``Simulation._set_validity_angle``), an error as large as the uncertainty of kappa.
+#: The "linear" kind warns when its spurious moment exceeds this fraction of the axle's moment
+#: (``Simulation._set_validity_angle``), an error as large as the uncertainty of Coulomb's kappa.
 LINEAR_MOMENT_TOLERANCE = 0.05
 
 
@@ -138,6 +138,7 @@ class Simulation:
         self.warnings: list[str] = []
         self.validity_angle: float | None = None
         self.validity: dict[str, float] = {}
+        self.spurious_stiffness: float | None = None
 
     # -- loads and parameters -----------------------------------------------------------------
     def _settle_damping(self) -> float:
@@ -430,20 +431,24 @@ class Simulation:
         - *strain*: its spurious strain 1 - cos(alpha) (a rigid rotation read with F ~ I, see
           ``linearised.spurious_rotation_strain``) equals the elastic strain of the settled
           wheel, taken as its energy-equivalent uniform strain sqrt(U / (2 (lambda + mu) A)).
-        - *moment*: the prestressed wheel turned by alpha keeps its stress unturned; its energy
-          gains -alpha^2/2 int tr(sigma) dA = alpha^2/2 R F_N (the virial of the contact force),
-          a spurious torsional spring R F_N. Its moment alpha R F_N exceeds
-          ``LINEAR_MOMENT_TOLERANCE`` of the friction's capacity kappa R F_N at alpha =
-          LINEAR_MOMENT_TOLERANCE kappa. This first-order error comes first on a driven wheel.
+        - *moment*: the settled wheel turned by alpha keeps its stress unturned, a spurious
+          torsional spring k = d^2 U / d alpha^2 (``spurious_rotation_stiffness``, ~R F_N).
+          Its moment k alpha exceeds ``LINEAR_MOMENT_TOLERANCE`` of the axle's moment scale
+          max(|M|, B, |F_Z| R) at alpha = LINEAR_MOMENT_TOLERANCE max(...) / k. This
+          first-order error comes first on a driven wheel; with no axle moment at all (a
+          free-rolling wheel, whose rolling resistance the spring swamps) the angle is 0.
         """
         if self.scene.model.kind != "linear":
             return
-        mat = self.scene.material
+        mat, loads = self.scene.material, self.scene.loads
         energy = max(self.rows[-1]["strain_energy"], 0.0)
         strain = math.sqrt(energy / (2.0 * (mat.lame_lambda + mat.lame_mu) * self.problem.area))
+        self.spurious_stiffness = self.problem.spurious_rotation_stiffness()
+        moment = max(abs(loads.moment), loads.braking_moment,
+                     abs(loads.axle_force) * self.scene.wheel.outer_radius)
         self.validity = {"strain": math.acos(max(1.0 - strain, -1.0))}
-        if self.scene.friction.law != "none" and self.rows[-1]["normal_force"] > 0.0:
-            self.validity["moment"] = LINEAR_MOMENT_TOLERANCE * self.scene.friction.coefficient
+        if self.spurious_stiffness > 0.0:
+            self.validity["moment"] = LINEAR_MOMENT_TOLERANCE * moment / self.spurious_stiffness
         self.validity_angle = min(self.validity.values())
 
     def _check_validity(self, alpha: float) -> None:
@@ -453,8 +458,9 @@ class Simulation:
         reason = min(self.validity, key=self.validity.get)
         why = ("the spurious strain of a rigid rotation, 1 - cos(alpha), exceeds the elastic "
                "strain of the settled wheel" if reason == "strain" else
-               f"its spurious moment alpha R F_N exceeds {LINEAR_MOMENT_TOLERANCE:.0%} of the "
-               f"friction's capacity kappa R F_N")
+               f"the spurious moment of its unturned stress, {self.spurious_stiffness:.3g} "
+               f"N m/m per rad, exceeds {LINEAR_MOMENT_TOLERANCE:.0%} of the axle's moment "
+               f"max(|M|, B, |F_Z| R)")
         message = (f"model.kind = 'linear': at t = {self.t:.4g} s the wheel has turned "
                    f"{abs(alpha):.3g} rad, past {self.validity_angle:.3g} rad where {why}; its "
                    f"results are not physical from here on (use 'linear-corotational' or "
@@ -559,6 +565,7 @@ class Simulation:
             "warnings": list(self.warnings),
             "validity_angle": self.validity_angle,
             "validity": dict(self.validity),
+            "spurious_rotation_stiffness": self.spurious_stiffness,
             "matrix_assemblies": self.problem.matrix_assemblies,
             "factorisations": getattr(self.solver, "factorisations", None),
             "snes_type": self.solver.type,

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 from mpi4py import MPI
+from petsc4py import PETSc
 
 from conftest import COARSE, column, simulation
 from fenics_rolling import compat
@@ -90,7 +91,8 @@ def test_kinds_agree_at_small_strain_and_rotation():
     the peak strain. The peak lies in the patch, about ten times the energy-equivalent strain
     eps of the wheel (here 2.8e-4); the tolerance is 50 eps = 1.4 %. "linear" carries in
     addition its first-order error (``Simulation._set_validity_angle``): the settled stress
-    unturned, a spurious moment alpha R F_N against the drive M, which shows in F_T.
+    unturned, a spurious moment k alpha against the drive M, which shows in F_T; k is the
+    measured d^2 U / d alpha^2 of the settled wheel turned rigidly, close to the virial R F_N.
     """
     settled, driven, sims = {}, {}, {}
     for kind in MODEL_KINDS:
@@ -114,8 +116,11 @@ def test_kinds_agree_at_small_strain_and_rotation():
         assert s["contact_length"] == pytest.approx(ref_s["contact_length"], rel=tol)
         assert d["alpha"] == pytest.approx(alpha, rel=tol)
         assert d["v1"] == pytest.approx(ref_d["v1"], rel=tol)
-    spurious = alpha * sims["linear"].scene.wheel.outer_radius * ref_d["normal_force"] \
-        / sims["linear"].scene.loads.moment
+    linear = sims["linear"]
+    k = linear.spurious_stiffness
+    R_FN = linear.scene.wheel.outer_radius * ref_s["normal_force"]
+    assert k == pytest.approx(R_FN, rel=0.2)
+    spurious = k * alpha / linear.scene.loads.moment
     assert driven["linear-corotational"]["tangential_force"] == pytest.approx(
         ref_d["tangential_force"], rel=tol)
     assert driven["linear"]["tangential_force"] == pytest.approx(
@@ -163,17 +168,132 @@ def test_corotational_follows_nonlinear_over_a_revolution_and_linear_departs():
 
 
 @pytest.mark.parametrize("kind", ("linear", "linear-corotational"))
-def test_bulk_matrices_are_assembled_once(kind):
+def test_bulk_matrices_are_assembled_once(kind, monkeypatch):
     """Over a run (settle and drive, two step sizes), the bulk matrices are assembled once,
-    when the problem is built, and factorised once per step size: only the boundary terms are
-    assembled per iteration."""
+    when the problem is built, and factorised once per step size: every matrix assembly during
+    the run is of the contact Jacobian (a tread-only form)."""
     sim = simulation(f"model.kind={kind}", "time.settle_time=0.1", "time.drive_time=0.02")
-    built = sim.problem.matrix_assemblies
-    assert built == 4                      # K; M of the body and with the axle; the cross form
+    assert sim.problem.matrix_assemblies == 4   # K; M of the body, with the axle; cross form
+    assembled = []
+    original = compat.assemble_matrix_into
+    monkeypatch.setattr(compat, "assemble_matrix_into",
+                        lambda A, form: (assembled.append(form), original(A, form)))
     sim.settle()
     assert sim.solver.factorisations == 1
     sim.dt = 0.5 * sim.scene.time.dt       # as a retry would
     sim.drive()
-    assert sim.problem.matrix_assemblies == built
     assert sim.solver.factorisations == 2
     assert sim.stats["steps"] > 60
+    assert len(assembled) >= sim.stats["newton_iterations"] > 0
+    assert all(form is sim.problem.contact_jacobian_form for form in assembled)
+
+
+def _strained_state(p, alpha: float, seed: int = 1):
+    """Owned rows (d, v): a smooth strain and a rotation by alpha, and a velocity that both
+    spins and deforms."""
+    X = p._X
+    r = X - np.asarray(p.mass_centre)
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=4) * 1e-2
+    strain = np.column_stack((a[0] * r[:, 0] + a[1] * r[:, 1] ** 2,
+                              a[2] * r[:, 0] * r[:, 1] + a[3] * r[:, 1]))
+    d = (r + strain) @ rotation(alpha).T - r
+    v = 3.0 * np.column_stack((-r[:, 1], r[:, 0])) + 0.1 * strain[:, ::-1]
+    return d, v
+
+
+def _norm(x: np.ndarray) -> float:
+    return math.sqrt(MPI.COMM_WORLD.allreduce(float(np.sum(x * x))))
+
+
+def _energies(p, d, v):
+    u_el, u_rate, _ = p.frame_state(d, v)
+    tau = float(p.params.retardation_time.value)
+    return 0.5 * p._energy_form(u_el), 0.5 * tau * p._energy_form(u_rate)
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("kind", ("linear", "linear-corotational"))
+def test_linearised_forces_are_gradients_of_energy_and_dissipation(kind):
+    """f(d, v) = dU/dd + dPsi/dv for a strained, turned (1 rad) and spinning state, by central
+    differences along random unit directions e: |e.f - dU/de| <= 1e-6 |f| (the differences'
+    O(h^2) error at h = 1e-6 |d| and 1e-4 |v| is below 1e-8 |f|; Psi, a small remainder of the
+    spin that K annihilates, carries round-off ~1e-8 |f|). For the corotational kind a rigid
+    velocity (spin and translation) gives no viscous force, and the force has no moment
+    about z."""
+    p = _rigidly_turned(kind)
+    d, v = _strained_state(p, 1.0)
+    force, zero = p.K.createVecLeft(), np.zeros_like(v)
+    p.bulk_force(d, zero, force)
+    elastic = force.array_r.copy()
+    p.bulk_force(zero + d, v, force)
+    viscous = force.array_r - elastic
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        e = rng.normal(size=d.shape)
+        e /= _norm(e)
+        h = 1e-6 * _norm(d)
+        dU = (_energies(p, d + h * e, v)[0] - _energies(p, d - h * e, v)[0]) / (2.0 * h)
+        hv = 1e-4 * _norm(v)
+        dPsi = (_energies(p, d, v + hv * e)[1] - _energies(p, d, v - hv * e)[1]) / (2.0 * hv)
+        f_e = MPI.COMM_WORLD.allreduce(np.sum(elastic * e.ravel()))
+        f_v = MPI.COMM_WORLD.allreduce(np.sum(viscous * e.ravel()))
+        assert abs(f_e - dU) <= 1e-6 * _norm(elastic)
+        assert abs(f_v - dPsi) <= 1e-6 * _norm(viscous)
+    if kind == "linear-corotational":
+        z = p._fit(d)[0]
+        arm = p._X + d - z
+        rigid = 2.0 * np.column_stack((-arm[:, 1], arm[:, 0])) + np.array([0.5, -0.2])
+        p.bulk_force(d, rigid, force)
+        rigid_viscous = np.max(np.abs(force.array_r - elastic))
+        assert MPI.COMM_WORLD.allreduce(rigid_viscous, op=MPI.MAX) \
+            <= 1e-9 * MPI.COMM_WORLD.allreduce(np.max(np.abs(viscous)), op=MPI.MAX)
+        moment = MPI.COMM_WORLD.allreduce(np.sum(arm[:, 0] * elastic.reshape(-1, 2)[:, 1]
+                                                 - arm[:, 1] * elastic.reshape(-1, 2)[:, 0]))
+        assert abs(moment) <= 1e-9 * p.scene.wheel.outer_radius * MPI.COMM_WORLD.allreduce(
+            np.sum(np.abs(elastic)))
+        # and the energy of the state turned rigidly does not change
+        p.u_n.vector.array[:] = d.ravel()
+        p.u_n.x.scatter_forward()
+        assert p.turned_energy(2.0) == pytest.approx(p.turned_energy(0.0), rel=1e-9)
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("backend", ("redundant", "mumps"))
+def test_condensed_newton_step_solves_the_tangent_system(backend):
+    """On a driven wheel with a patch in contact, the condensed correction y solves
+    (a_M M + a_K D K D^T + Kc) y = b to round-off (1e-9), with either bulk factor; serially and
+    on 2 ranks (the redundant copy of A and the gathered contact block)."""
+    options = PETSc.Options()
+    options["rolling_bulk_factor"] = backend
+    try:
+        sim = simulation("model.kind=linear-corotational", "time.settle_time=0.1",
+                         "time.drive_time=0.04")
+    finally:
+        options.delValue("rolling_bulk_factor")
+    sim.run()
+    p, solver = sim.problem, sim.solver
+    assert solver.backend == backend
+    d0 = p._owned(p.u_n)
+    p.u.vector.array[:] = (d0 + 1e-5).ravel()
+    p.u.x.scatter_forward()
+    entry = solver._factor()
+    p.assemble_residual(solver.b)
+    D = p.frame_rotation()
+    solver._step(entry, D)
+    active, _ = solver._contact_block()
+    assert len(active) > 10
+    y = solver._y
+    a_mass, a_stiff = p.tangent_coefficients()
+    Ty, work = y.duplicate(), y.duplicate()
+    p.mass_matrix.mult(y, Ty)
+    Ty.scale(a_mass)
+    work.array[:] = (y.array_r.reshape(-1, 2) @ D).ravel()          # D^T y
+    out = work.duplicate()
+    p.K.mult(work, out)
+    out.array[:] = (out.array_r.reshape(-1, 2) @ D.T).ravel()
+    Ty.axpy(a_stiff, out)
+    solver.Kc.mult(y, work)
+    Ty.axpy(1.0, work)
+    Ty.axpy(-1.0, solver.b)
+    assert Ty.norm() <= 1e-9 * solver.b.norm()
