@@ -72,18 +72,21 @@ PETSc.Sys.Print(f"tables and plots in {root / 'comparison'}/")
 # ## What a reader sees
 #
 # - **Cost.** The linear kinds take a fraction of the nonlinear time per step. Their factor is
-#   made a few times per run, a step costs a few residual assemblies of the boundary terms, and
-#   two solves with stored factors per iteration.
+#   made once per step size (once per run here); a step costs a few residual assemblies of the
+#   boundary terms and two solves with the stored factor per iteration.
 # - **`linear-corotational` against `nonlinear`.** The forces, speed and slip follow the
 #   nonlinear run closely. What differs is the constitutive error of small strain, of the order
 #   of the strain itself: the soft default tyre reaches strains of a few per cent in the patch.
 #   The slip, a small difference of two large velocities, shows it most.
 # - **`linear` against `nonlinear`.** Eq. (8) in the global frame strains a rotating body by
-#   (cos alpha - 1) I, and at first order in alpha it turns the elastic forces of the
-#   deformation without turning the body. In the default scene that torque error alone nearly
-#   stops the wheel. The run warns once when the angle passes the one at which the spurious
-#   strain exceeds the elastic strain of the settled wheel (`run.json`, `"warnings"`). The
-#   paper's argument for (8) holds only in the rigid frame of Eq. (6).
+#   (cos alpha - 1) I. Worse, at first order in alpha it leaves the stress of the settled wheel
+#   unturned while the body turns: a spurious torsional spring of about R F_N. In the default
+#   scene that spring holds the wheel below 0.06 rad, and it never rolls.
+# - **How `linear` tells you.** The run warns once, and records the warning in `run.json`
+#   (`"warnings"`). It does so when the angle passes the smaller of two limits: where the
+#   spurious strain exceeds the elastic strain of the settled wheel, and where the spring's
+#   moment exceeds 5 % of the axle's moment. The paper's argument for (8) holds only in the
+#   rigid frame of Eq. (6).
 
 # +
 PETSc.Sys.Print("fenics_rolling demo finished")
