@@ -16,6 +16,7 @@ Usage::
 """
 
 import argparse
+import csv
 import json
 import os
 import pathlib
@@ -56,7 +57,8 @@ def histories(text: str) -> list[list[float]]:
 
 
 def contraction(solves: list[list[float]]) -> dict:
-    """Median ratio r_{k+1}/r_k at the first, second and third iteration of the solves."""
+    """Median ratio r_{k+1}/r_k at the first, second and third iteration of the solves (the
+    settle phase leaves the settle damping out of the linear kinds' tangent, see README)."""
     out = {}
     for k in range(3):
         ratios = [s[k + 1] / s[k] for s in solves if len(s) > k + 1 and s[k] > 0]
@@ -99,7 +101,14 @@ def main() -> None:
                                         ["-rolling_snes_monitor"]),
                                 check=True, env=ENV, capture_output=True, text=True)
         solves = histories(result.stdout)
-        records[kind]["contraction_median"] = contraction(solves)
+        with open(folder / "timeseries.csv") as f:
+            phases = [r["phase"] for r in csv.DictReader(f) if float(r["dt"]) > 0]
+        settle = phases.count("settle")
+        # one solve per step when no step was retried (then the phases split the solves)
+        split = len(solves) == len(phases)
+        records[kind]["contraction_median"] = {
+            "settle": contraction(solves[:settle]) if split else None,
+            "drive": contraction(solves[settle:]) if split else contraction(solves)}
         records[kind]["monitored_solves"] = len(solves)
         for i, s in enumerate(solves[-200:]):   # the drive
             axes[0].semilogy(range(len(s)), s, color=colour, alpha=0.15, lw=0.8,
