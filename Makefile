@@ -32,14 +32,17 @@ apt:
 	fi
 
 # The venv sees Debian's dolfinx through --system-site-packages; our package is installed
-# editable. Rebuilt only when pyproject.toml changes or the venv is missing.
-$(VENV)/.installed: pyproject.toml | apt
+# editable, and PyPI gives only what Debian lacks (requirements-pypi.txt). Rebuilt only when
+# those files change or the venv is missing.
+$(VENV)/.installed: pyproject.toml requirements-pypi.txt | apt
 	@[ -x $(PY) ] && $(PY) -c "import dolfinx" 2>/dev/null || /usr/bin/python3 -m venv --system-site-packages $(VENV)
 	$(PY) -m pip install --quiet --no-build-isolation --no-deps -e .
+	$(PY) -m pip install --quiet -r requirements-pypi.txt
 	@touch $@
 
 demo: setup
 	$(MPIRUN) $(VENV)/bin/fenics-rolling run --out $(DEMO_OUT) --force
+	$(VENV)/bin/fenics-rolling plot $(DEMO_OUT)
 
 test: setup
 	$(PY) -m pytest -q tests

@@ -1,9 +1,10 @@
-"""Command line: ``fenics-rolling run|check|compare``.
+"""Command line: ``fenics-rolling run|check|compare|plot``.
 
     fenics-rolling run [SCENE.toml] [--out DIR] [--set section.key=value ...] [--force]
                        [PETSc options, e.g. -rolling_snes_monitor]
     fenics-rolling check SCENE.toml [--set ...]
     fenics-rolling compare DIR [DIR ...] --out FOLDER [--force]
+    fenics-rolling plot DIR [--exaggeration F] [--no-pictures]
 
 Exit status: 0 completed, 2 bad input (one line on stderr, no traceback), 3 diverged,
 130 interrupted (Ctrl-C / SIGTERM). Works under ``mpirun -n N``; only rank 0 prints.
@@ -12,6 +13,7 @@ Exit status: 0 completed, 2 bad input (one line on stderr, no traceback), 3 dive
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import sys
@@ -52,6 +54,12 @@ def _parser() -> argparse.ArgumentParser:
                          help="folder for the comparison files")
     compare.add_argument("--force", action="store_true",
                          help="overwrite an existing output folder")
+    plot = sub.add_parser("plot", help="figures, wheel pictures and report.md of a run folder")
+    plot.add_argument("dir", metavar="DIR", help="run folder (also a diverged or stopped run)")
+    plot.add_argument("--exaggeration", type=float, default=20.0, metavar="F",
+                      help="factor on z1's deviation from a straight line in Fig. 2 (20)")
+    plot.add_argument("--no-pictures", action="store_true",
+                      help="skip the pyvista pictures and the animation")
     return parser
 
 
@@ -107,6 +115,24 @@ def _compare(args: argparse.Namespace, petsc_args: list[str]) -> int:
     return 0
 
 
+def _plot(args: argparse.Namespace) -> int:
+    """``fenics-rolling plot``: raises BadInput, else prints where the files are (rank 0)."""
+    from fenics_rolling.plotting import PlotError, plot_folder
+
+    if not math.isfinite(args.exaggeration):
+        raise BadInput(f"--exaggeration {args.exaggeration}: must be a finite number")
+    if _rank() != 0:
+        return 0
+    try:
+        files, note = plot_folder(args.dir, args.exaggeration, not args.no_pictures)
+    except PlotError as err:
+        raise BadInput(err) from None
+    _say(f"fenics-rolling: {len(files)} figures and pictures in "
+         f"{os.path.normpath(args.dir)}/figures/, report in "
+         f"{os.path.normpath(args.dir)}/report.md" + (f" ({note})" if note else ""), sys.stdout)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     ours, petsc_args = _split_petsc(argv)
@@ -114,6 +140,8 @@ def main(argv: list[str] | None = None) -> int:
         args = _parser().parse_args(ours)
         if args.command == "compare":
             return _compare(args, petsc_args)
+        if args.command == "plot":
+            return _plot(args)
         from fenics_rolling.scene import SceneError, load_scene
 
         try:

@@ -101,6 +101,11 @@ def open_xdmf(comm: MPI.Comm, path: str) -> XDMFFile:
     return XDMFFile(comm, path, "w")
 
 
+def locate_dofs(V: fem.FunctionSpace, dim: int, entities: np.ndarray) -> np.ndarray:
+    """Local (block) dof numbers, ghosts included, of the closure of mesh entities of ``dim``."""
+    return np.asarray(fem.locate_dofs_topological(V, dim, entities), dtype=np.int32)
+
+
 def global_dofs(V: fem.FunctionSpace) -> int:
     """Global number of scalar dofs of V (block size included)."""
     return V.dofmap.index_map.size_global * V.dofmap.index_map_bs

@@ -252,9 +252,9 @@ def tread_dofs(problem: LinearisedProblem, comm: MPI.Comm) -> np.ndarray:
     """Global dof numbers (x and y of each node, sorted) of every node on the tread."""
     imap = problem.V.dofmap.index_map
     facets = problem.wheel.facet_tags.find(geometry.TREAD)
-    local = fem.locate_dofs_topological(problem.V, problem.msh.topology.dim - 1, facets)
+    local = compat.locate_dofs(problem.V, problem.msh.topology.dim - 1, facets)
     # ghosts included: a node owned by one rank may lie on tread facets of another's cells only
-    nodes = imap.local_to_global(np.asarray(local, dtype=np.int32))
+    nodes = imap.local_to_global(local)
     nodes = np.unique(np.concatenate(comm.allgather(nodes)))
     return np.column_stack((2 * nodes, 2 * nodes + 1)).ravel()
 

@@ -28,6 +28,13 @@ TIMESERIES_COLUMNS = (
     "energy_residual", "newton_iterations", "dt", "retries",
 )
 PROBE_COLUMNS = ("t", "probe", "x", "y", "vx", "vy")
+#: Columns of patch.csv: per step, every tread node below the support line (in contact).
+#: node: global node number; theta: its reference angle from the lowest tread point (rad,
+#: positive counter-clockwise); x_rel: current x minus the centre z1 (m, positive ahead of the
+#: centre); y (m); slip: its velocity against the rigid support, v_x (m/s); pressure p_n and
+#: traction p_t of Eq. (9) (Pa); stick: 1 where |slip| < the stick velocity (p_t above 90 % of
+#: kappa p_n), else 0.
+PATCH_COLUMNS = ("t", "node", "theta", "x_rel", "y", "slip", "pressure", "traction", "stick")
 
 
 class ProbeOutside(ValueError):
@@ -141,7 +148,7 @@ class RunOutput:
         self.comm = comm
         self.time_output = 0.0
         self._closed = False
-        self._ts = self._probes = None
+        self._ts = self._probes = self._patch = None
         if comm.rank == 0:
             self._ts_file = open(folder / "timeseries.csv", "w", newline="")
             self._ts = csv.writer(self._ts_file)
@@ -149,8 +156,11 @@ class RunOutput:
             self._probe_file = open(folder / "probes.csv", "w", newline="")
             self._probes = csv.writer(self._probe_file)
             self._probes.writerow(PROBE_COLUMNS)
-            self._ts_file.flush()
-            self._probe_file.flush()
+            self._patch_file = open(folder / "patch.csv", "w", newline="")
+            self._patch = csv.writer(self._patch_file)
+            self._patch.writerow(PATCH_COLUMNS)
+            for f in (self._ts_file, self._probe_file, self._patch_file):
+                f.flush()
         self._xdmf = None
         if write_fields:
             self._xdmf = compat.open_xdmf(comm, str(folder / "fields.xdmf"))
@@ -167,6 +177,14 @@ class RunOutput:
                 self._probes.writerow([_format(t), i, _format(x), _format(y), _format(vx),
                                        _format(vy)])
             self._probe_file.flush()
+
+    def write_patch(self, t: float, rows) -> None:
+        """Rows (n, 8) of node, theta, x_rel, y, slip, pressure, traction, stick (rank 0)."""
+        if self._patch is not None and rows is not None:
+            for r in rows:
+                self._patch.writerow([_format(t), int(r[0])] + [_format(x) for x in r[1:7]]
+                                     + [int(r[7])])
+            self._patch_file.flush()
 
     def write_fields(self, t: float, functions) -> None:
         if self._xdmf is not None:
@@ -186,8 +204,8 @@ class RunOutput:
         if self._xdmf is not None:
             self._xdmf.close()
         if self.comm.rank == 0:
-            self._ts_file.close()
-            self._probe_file.close()
+            for f in (self._ts_file, self._probe_file, self._patch_file):
+                f.close()
 
 
 def _json_default(value):

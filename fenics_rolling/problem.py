@@ -67,6 +67,7 @@ class RollingProblem:
                                               scene.solver.quadrature_degree,
                                               scene.solver.contact_quadrature_degree)
         self.matrix_assemblies = 0
+        self._tread = None
         start = time.perf_counter()
         self._build_residual()
         self._build_diagnostics()
@@ -246,6 +247,49 @@ class RollingProblem:
     def update_pressure(self) -> None:
         """Interpolate the bedding pressure into the output field."""
         self.pressure.interpolate(self._pressure_expr)
+
+    def _tread_nodes(self):
+        """Local node numbers (ghosts included), global numbers, reference angles (from the
+        lowest tread point, counter-clockwise) and reference coordinates of the tread nodes."""
+        if self._tread is None:
+            facets = self.wheel.facet_tags.find(geometry.TREAD)
+            local = compat.locate_dofs(self.V, self.msh.topology.dim - 1, facets)
+            glob = self.V.dofmap.index_map.local_to_global(local)
+            X = self.V.tabulate_dof_coordinates()[local, :2]
+            r = X - np.asarray(self.wheel.centre)
+            self._tread = (local, glob, np.arctan2(r[:, 0], -r[:, 1]), X)
+        return self._tread
+
+    def patch_rows(self, centre_x: float) -> np.ndarray | None:
+        """The tread nodes in contact at the stored state, gathered on rank 0 (None elsewhere).
+
+        Rows: node, theta, x - centre_x, y, slip v_x, p_n, p_t (Eq. (9) at the node), stick;
+        see ``output.PATCH_COLUMNS``. Nodal values, each node once (ghost copies dropped).
+        """
+        c, law = self.params, self.scene.friction.law
+        local, glob, theta, X = self._tread_nodes()
+        u = self.u_n.x.array.reshape(-1, 2)[local]
+        v = self.v_n.x.array.reshape(-1, 2)[local]
+        y = X[:, 1] + u[:, 1]
+        level, k = float(c.level.value), float(c.modulus.value)
+        hit = y < level
+        p_n = k * (level - y[hit])
+        slip = v[hit, 0]
+        if law == "none":
+            p_t = np.zeros_like(p_n)
+        else:
+            p_t = -(2.0 * float(c.friction_coefficient.value) / math.pi) * p_n * np.arctan(
+                slip / float(c.regularisation_velocity.value))
+        stick = np.abs(slip) < float(c.stick_velocity.value)
+        rows = np.column_stack((glob[hit], theta[hit], X[hit, 0] + u[hit, 0] - centre_x, y[hit],
+                                slip, p_n, p_t, stick))
+        gathered = self.comm.gather(rows, root=0)
+        if self.comm.rank != 0:
+            return None
+        rows = np.vstack(gathered)
+        _, first = np.unique(rows[:, 0], return_index=True)
+        rows = rows[first]
+        return rows[np.argsort(rows[:, 2])]
 
     @property
     def num_dofs(self) -> int:

@@ -383,6 +383,7 @@ class Simulation:
         t0 = _time.perf_counter()
         if self.output is not None:
             self.output.write_row(row)
+            self.output.write_patch(self.t, p.patch_rows(body.centre[0]))
             if self.probes is not None:
                 self.output.write_probes(self.t, self.probes.evaluate(p.u_n, p.v_n))
             self._steps_since_output += 1

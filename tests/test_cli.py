@@ -38,12 +38,16 @@ def cli(*args, timeout=600, **kw):
 
 
 def assert_readable(folder, status):
-    """Every output file parses: CSV rows, run.json with the status, XDMF XML and its HDF5."""
+    """Every output file parses: CSV rows (time series, probes, patch), run.json with the
+    status, XDMF XML and its HDF5."""
     with open(folder / "timeseries.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) >= 1 and all(np.isfinite(float(r["t"])) for r in rows)
     with open(folder / "probes.csv") as f:
         list(csv.DictReader(f))
+    with open(folder / "patch.csv") as f:
+        patch = list(csv.DictReader(f))
+    assert all(float(r["pressure"]) > 0.0 for r in patch)     # only nodes in contact
     meta = json.loads((folder / "run.json").read_text())
     assert meta["status"] == status
     grids = {g.get("Name") for g in ET.parse(folder / "fields.xdmf").iter("Grid")}

@@ -1,0 +1,492 @@
+"""Off-screen pictures of the wheel from a run folder: PNGs at chosen times and a drive GIF.
+
+What is read. ``fields.h5`` (dolfinx XDMF heavy data) holds the reference node coordinates X of
+the quadratic mesh (Triangle_6: three vertices, then the midpoints of the edges (0, 1), (1, 2),
+(2, 0), the VTK order), and at every output time t the node values of the displacement u, the
+velocity and the contact pressure. The dataset of time t is named by t with '.' written as '_'.
+A run that stopped early (diverged, interrupted) has fewer times: whatever is there is used.
+``run.json`` gives the material, the bedding level and the model kind; ``timeseries.csv`` the
+phase ("settle" or "drive") of every step.
+
+What is drawn. The deformed wheel x = X + u in the xy plane (a parallel projection, framed on
+the wheel), as VTK quadratic triangles, coloured either
+
+- cell by cell by the von Mises stress (Pa) at the cell centroid, or
+- node by node by the bedding pressure p_n = k max(level - y, 0) (Pa), as stored by the run,
+
+with the bedding line y = level drawn a little wider than the wheel, a scalar bar with the unit
+and a title with t and the model kind. Colours run from 0 to the largest value of the picture;
+``drive.gif`` keeps one range (and one framing, the wheel's whole path) for all its frames.
+
+The stress. At the centroid (r, s) = (1/3, 1/3) of the reference triangle the isoparametric P2
+shape functions N_a give the Jacobian J = sum_a X_a (x) dN_a/d(r, s) and the displacement
+gradient Grad u = (sum_a u_a (x) dN_a/d(r, s)) J^-1, so a curved cell is treated exactly. Then
+
+    F = I + Grad u,  E = (F^T F - I) / 2,  S = lambda tr(E) I + 2 mu E   (St. Venant–Kirchhoff),
+    sigma = F S F^T / det F   (Cauchy stress),
+
+with lambda = E nu / ((1 + nu)(1 - 2 nu)) and mu = E / (2 (1 + nu)) (3D Lamé constants). Plane
+strain: F_zz = 1 and E_zz = 0, so S_zz = lambda tr(E) and sigma_zz = S_zz / det F. The von Mises
+stress is
+
+    sigma_vM = sqrt(((s_xx - s_yy)^2 + (s_yy - s_zz)^2 + (s_zz - s_xx)^2) / 2 + 3 s_xy^2).
+
+In the pressure pictures the same colours also draw p_n as a diagram under the bedding line
+(a stem per node in contact, its length proportional to p_n).
+
+Only numpy and h5py are needed to read fields and compute stresses; the drawing functions
+import pyvista (off-screen VTK, no display needed) when called, and draw in a child process
+when this one has imported dolfinx (see ``_draw``).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import pathlib
+import subprocess
+import sys
+from dataclasses import dataclass
+
+import h5py
+import numpy as np
+
+#: The fields a run writes at every output time (h5 group names under /Function).
+FIELD_NAMES = ("displacement", "velocity", "contact_pressure")
+VON_MISES_TITLE = "von Mises stress (Pa)"
+PRESSURE_TITLE = "contact pressure (Pa)"
+#: Viewport box (x0, x1, y0, y1, as fractions of the window) the wheel is framed into: the
+#: title sits above it, the scalar bar to its right.
+_CONTENT_BOX = (0.03, 0.78, 0.05, 0.86)
+#: How far the bedding line reaches beyond the wheel on each side, as a fraction of its width.
+_LINE_OVERHANG = 0.15
+#: Depth of the peak of the pressure diagram under the bedding line, per wheel height.
+_DIAGRAM_DEPTH = 0.12
+_EDGES = ((0, 1), (1, 2), (2, 0))
+
+
+class NothingToDraw(RuntimeError):
+    """The run folder holds no field output for what was asked (a run stopped early)."""
+
+
+# -- reading ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class State:
+    """The fields at one output time t (s): node displacement u (n, 2) (m), velocity (n, 2)
+    (m/s) and contact pressure p_n (n,) (Pa)."""
+
+    time: float
+    displacement: np.ndarray
+    velocity: np.ndarray
+    pressure: np.ndarray
+
+
+@dataclass(frozen=True)
+class Fields:
+    """The field output of a run: reference nodes X (n, 2) (m), Triangle_6 cells (m, 6) and
+    the output times (s, sorted) with their h5 dataset names."""
+
+    path: pathlib.Path
+    points: np.ndarray
+    cells: np.ndarray
+    times: np.ndarray
+    names: tuple[str, ...]
+
+    def nearest(self, t: float) -> float:
+        """The output time closest to ``t``."""
+        return float(self.times[self._index(t)])
+
+    def at(self, t: float) -> State:
+        """The fields at the output time closest to ``t``."""
+        i = self._index(t)
+        with h5py.File(self.path, "r") as h5:
+            u, v, p = (np.asarray(h5[f"Function/{name}/{self.names[i]}"]) for name in FIELD_NAMES)
+        return State(float(self.times[i]), u[:, :2], v[:, :2], p.reshape(-1))
+
+    def _index(self, t: float) -> int:
+        if not len(self.times):
+            raise NothingToDraw(f"{self.path}: no field output times")
+        return int(np.argmin(np.abs(self.times - t)))
+
+
+def _dataset_time(name: str) -> float:
+    """Time of an h5 dataset name: the time with '.' written as '_' (``0_25`` -> 0.25)."""
+    return float(name.replace("_", "."))
+
+
+def read_fields(folder: str | os.PathLike) -> Fields:
+    """The mesh and output times of ``folder/fields.h5``: the times at which all fields exist."""
+    path = pathlib.Path(folder) / "fields.h5"
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no field output (was output.fields false?)")
+    with h5py.File(path, "r") as h5:
+        points = np.asarray(h5["Mesh/mesh/geometry"], dtype=float)[:, :2]
+        cells = np.asarray(h5["Mesh/mesh/topology"], dtype=np.int64)
+        groups = [h5.get(f"Function/{name}") for name in FIELD_NAMES]
+        names = set.intersection(*(set(g.keys()) if g is not None else set() for g in groups))
+    names = sorted(names, key=_dataset_time)
+    times = np.array([_dataset_time(n) for n in names], dtype=float)
+    return Fields(path, points, cells, times, tuple(names))
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """What the pictures need from ``run.json``: E (Pa), nu (-), bedding level (m), kind."""
+
+    young_modulus: float
+    poisson_ratio: float
+    level: float
+    kind: str
+
+
+def read_run_info(folder: str | os.PathLike) -> RunInfo:
+    """Material, bedding level and model kind of the run in ``folder`` (from run.json)."""
+    scene = json.loads((pathlib.Path(folder) / "run.json").read_text())["scene"]
+    material = scene["material"]
+    return RunInfo(float(material["young_modulus"]), float(material["poisson_ratio"]),
+                   float(scene["bedding"]["level"]), str(scene["model"]["kind"]))
+
+
+def _settle_end(folder: pathlib.Path) -> float | None:
+    """Time of the last settle step, from timeseries.csv (the settle phase may have been
+    extended past time.settle_time); None when unknown."""
+    settle = []
+    path = folder / "timeseries.csv"
+    if path.is_file():
+        with open(path, newline="") as f:
+            for row in csv.DictReader(f):
+                try:
+                    t = float(row["t"])
+                except (TypeError, ValueError):
+                    continue      # a row cut short by a stopped run
+                if row.get("phase") == "settle":
+                    settle.append(t)
+    return max(settle, default=None)
+
+
+def phase_times(folder: str | os.PathLike, fields: Fields) -> tuple[np.ndarray, np.ndarray]:
+    """The output times of the settle phase and of the drive phase (all of them drive when
+    timeseries.csv tells no phase)."""
+    end = _settle_end(pathlib.Path(folder))
+    if end is None:
+        return fields.times[:0], fields.times
+    drive = fields.times > end + 1e-9 * max(1.0, abs(end))
+    return fields.times[~drive], fields.times[drive]
+
+
+def default_times(folder: str | os.PathLike, fields: Fields) -> list[float]:
+    """The last output time of the settle phase, the middle and the last of the drive phase
+    (those that exist)."""
+    settle, drive = phase_times(folder, fields)
+    picks = ([settle[-1]] if len(settle) else []) + (
+        [drive[len(drive) // 2], drive[-1]] if len(drive) else [])
+    if not picks:
+        raise NothingToDraw(f"{fields.path}: no field output times")
+    return sorted({float(t) for t in picks})
+
+
+# -- stress -----------------------------------------------------------------------------------
+def lame(young_modulus: float, poisson_ratio: float) -> tuple[float, float]:
+    """3D Lamé constants (lambda, mu) = (E nu / ((1 + nu)(1 - 2 nu)), E / (2 (1 + nu))) (Pa)."""
+    e, nu = young_modulus, poisson_ratio
+    return e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), e / (2.0 * (1.0 + nu))
+
+
+def p2_shape_gradients(r: float, s: float) -> np.ndarray:
+    """Derivatives (6, 2) d N_a / d(r, s) of the Triangle_6 shape functions at (r, s).
+
+    With the barycentric coordinates l = (1 - r - s, r, s): N_i = l_i (2 l_i - 1) at the
+    vertices and N = 4 l_i l_j at the midpoint of edge (i, j).
+    """
+    lam = np.array([1.0 - r - s, r, s])
+    grad = np.array([[-1.0, -1.0], [1.0, 0.0], [0.0, 1.0]])
+    vertices = [(4.0 * lam[i] - 1.0) * grad[i] for i in range(3)]
+    midpoints = [4.0 * (lam[i] * grad[j] + lam[j] * grad[i]) for i, j in _EDGES]
+    return np.array(vertices + midpoints)
+
+
+_CENTROID_GRADIENTS = p2_shape_gradients(1.0 / 3.0, 1.0 / 3.0)
+
+
+def deformation_gradient(points: np.ndarray, cells: np.ndarray,
+                         displacement: np.ndarray) -> np.ndarray:
+    """In-plane F = I + Grad u (m, 2, 2) at the centroid of every isoparametric P2 cell."""
+    X = np.asarray(points, dtype=float)[:, :2][cells]             # (m, 6, 2)
+    U = np.asarray(displacement, dtype=float)[:, :2][cells]
+    J = np.einsum("cai,aj->cij", X, _CENTROID_GRADIENTS)           # dX_i / dr_j
+    dU = np.einsum("cai,aj->cij", U, _CENTROID_GRADIENTS)          # du_i / dr_j
+    return np.eye(2) + dU @ np.linalg.inv(J)
+
+
+def cauchy_stress(F: np.ndarray, lmbda: float, mu: float) -> tuple[np.ndarray, np.ndarray]:
+    """Plane-strain St. Venant–Kirchhoff Cauchy stress: in-plane sigma (m, 2, 2), sigma_zz (m,).
+
+    E = (F^T F - I)/2, S = lambda tr(E) I + 2 mu E, sigma = F S F^T / det F; E_zz = 0, F_zz = 1,
+    so S_zz = lambda tr(E) and sigma_zz = S_zz / det F.
+    """
+    E = 0.5 * (np.swapaxes(F, 1, 2) @ F - np.eye(2))
+    trace = E[:, 0, 0] + E[:, 1, 1]
+    S = lmbda * trace[:, None, None] * np.eye(2) + 2.0 * mu * E
+    det = np.linalg.det(F)
+    sigma = F @ S @ np.swapaxes(F, 1, 2) / det[:, None, None]
+    return sigma, lmbda * trace / det
+
+
+def von_mises(points: np.ndarray, cells: np.ndarray, displacement: np.ndarray,
+              young_modulus: float, poisson_ratio: float) -> np.ndarray:
+    """Von Mises stress (m,) (Pa) of the plane-strain Cauchy stress at every cell centroid."""
+    lmbda, mu = lame(young_modulus, poisson_ratio)
+    sigma, szz = cauchy_stress(deformation_gradient(points, cells, displacement), lmbda, mu)
+    sxx, syy, sxy = sigma[:, 0, 0], sigma[:, 1, 1], sigma[:, 0, 1]
+    return np.sqrt(0.5 * ((sxx - syy) ** 2 + (syy - szz) ** 2 + (szz - sxx) ** 2)
+                   + 3.0 * sxy ** 2)
+
+
+# -- drawing ----------------------------------------------------------------------------------
+def _pyvista():
+    """pyvista, imported on demand; VTK logs only errors (not "bad X server connection")."""
+    try:
+        import pyvista as pv
+        from vtkmodules.vtkCommonCore import vtkLogger
+    except ImportError as err:
+        raise RuntimeError("pyvista is not installed: run make setup") from err
+    vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)
+    return pv
+
+
+def _deformed(pv, fields: Fields, state: State):
+    """The deformed wheel x = X + u (z = 0) as a grid of VTK quadratic triangles."""
+    x = np.zeros((len(fields.points), 3))
+    x[:, :2] = fields.points + state.displacement
+    return pv.UnstructuredGrid({pv.CellType.QUADRATIC_TRIANGLE: fields.cells}, x)
+
+
+def _content_bounds(grids, level: float) -> tuple[float, float, float, float]:
+    """(x0, x1, y0, y1) (m) of the wheels in ``grids`` and the bedding line under them."""
+    b = np.array([g.bounds[:4] for g in grids])
+    x0, x1, y0, y1 = b[:, 0].min(), b[:, 1].max(), b[:, 2].min(), b[:, 3].max()
+    overhang = _LINE_OVERHANG * (x1 - x0)
+    return x0 - overhang, x1 + overhang, min(y0, level), max(y1, level)
+
+
+def _draw_bedding(pv, plotter, bounds, level: float) -> None:
+    """The bedding line y = level across the picture, just in front of the wheel."""
+    x0, x1 = bounds[:2]
+    z = 1e-3 * (x1 - x0)     # in front of the wheel, so its part under the level stays visible
+    plotter.add_mesh(pv.Line((x0, level, z), (x1, level, z)), color="black", line_width=3,
+                     name="bedding", render=False)
+
+
+def _frame(plotter, bounds, window_size) -> None:
+    """Look at the xy plane in parallel projection with ``bounds`` filling _CONTENT_BOX."""
+    x0, x1, y0, y1 = bounds
+    bx0, bx1, by0, by1 = _CONTENT_BOX
+    aspect = window_size[0] / window_size[1]
+    scale = max((x1 - x0) / (2.0 * aspect * (bx1 - bx0)), (y1 - y0) / (2.0 * (by1 - by0)))
+    fx = 0.5 * (x0 + x1) + (0.5 - 0.5 * (bx0 + bx1)) * 2.0 * aspect * scale
+    fy = 0.5 * (y0 + y1) + (0.5 - 0.5 * (by0 + by1)) * 2.0 * scale
+    plotter.view_xy()
+    plotter.enable_parallel_projection()
+    plotter.camera_position = [(fx, fy, 10.0 * (x1 - x0)), (fx, fy, 0.0), (0.0, 1.0, 0.0)]
+    plotter.camera.parallel_scale = scale
+
+
+def _plotter(pv, window_size):
+    """An off-screen plotter with a white background."""
+    plotter = pv.Plotter(off_screen=True, window_size=list(window_size))
+    plotter.set_background("white")
+    return plotter
+
+
+def _font_size(window_size) -> int:
+    """Font size (points) for labels, in proportion to the window height."""
+    return max(8, round(window_size[1] / 60))
+
+
+def _scalar_bar(title: str, window_size) -> dict:
+    """A vertical scalar bar on the right, titled with the quantity and its unit."""
+    size = _font_size(window_size)
+    return dict(title=title, vertical=True, position_x=0.84, position_y=0.1, width=0.05,
+                height=0.72, color="black", fmt="%.3g", n_labels=5,
+                title_font_size=size, label_font_size=size)
+
+
+def _title(plotter, text: str, window_size) -> None:
+    """The title line at the top (replacing an earlier one)."""
+    plotter.add_text(text, position="upper_edge", font_size=round(0.8 * _font_size(window_size)),
+                     color="black", name="title", render=False)
+
+
+def _add_wheel(plotter, grid, scalars: str, clim, cmap: str, window_size) -> None:
+    """The wheel coloured by ``scalars`` (flat colours: lighting would change them)."""
+    plotter.add_mesh(grid, scalars=scalars, clim=clim, cmap=cmap, lighting=False,
+                     scalar_bar_args=_scalar_bar(scalars, window_size), name="wheel",
+                     render=False)
+    plotter.scalar_bars[scalars].SetVerticalTitleSeparation(_font_size(window_size))
+
+
+def _clim(values: np.ndarray) -> tuple[float, float]:
+    """Colour range [0, max] of a non-negative quantity (round-off below 0 is clipped)."""
+    top = float(np.max(values))
+    return 0.0, top if top > 0.0 else 1.0
+
+
+def _pressure_diagram(pv, grid, level: float):
+    """The bedding pressure drawn under the line y = level, or None without contact.
+
+    A stem from (x, level) down to (x, level - c p_n) at every node in contact, and the outline
+    through their tips (nodes sorted by x); c makes the peak _DIAGRAM_DEPTH of the wheel's
+    height. The stems carry p_n, so they share the wheel's colour scale.
+    """
+    p = np.asarray(grid[PRESSURE_TITLE])
+    peak = float(p.max())
+    if peak <= 0.0:
+        return None
+    contact = np.flatnonzero(p > 1e-9 * peak)
+    contact = contact[np.argsort(grid.points[contact, 0])]
+    depth = _DIAGRAM_DEPTH * (grid.bounds[3] - grid.bounds[2]) / peak
+    x, k = grid.points[contact, 0], len(contact)
+    top = np.column_stack([x, np.full(k, level), np.zeros(k)])
+    tips = np.column_stack([x, level - depth * p[contact], np.zeros(k)])
+    stems = np.column_stack([np.full(k, 2), np.arange(k), k + np.arange(k)]).ravel()
+    outline = np.concatenate([[k], k + np.arange(k)])
+    diagram = pv.PolyData(np.vstack([top, tips]), lines=np.concatenate([stems, outline]))
+    diagram.point_data[PRESSURE_TITLE] = np.concatenate([p[contact], p[contact]])
+    return diagram
+
+
+def _picture(pv, grid, scalars: str, cmap: str, title: str, level: float, window_size,
+             path: pathlib.Path) -> None:
+    """One PNG of ``grid`` coloured by ``scalars``, with the pressure diagram for p_n."""
+    plotter = _plotter(pv, window_size)
+    try:
+        clim = _clim(grid[scalars])
+        extra = _pressure_diagram(pv, grid, level) if scalars == PRESSURE_TITLE else None
+        bounds = _content_bounds([grid] + ([extra] if extra is not None else []), level)
+        _add_wheel(plotter, grid, scalars, clim, cmap, window_size)
+        if extra is not None:
+            plotter.add_mesh(extra, scalars=scalars, clim=clim, cmap=cmap, line_width=2,
+                             show_scalar_bar=False, name="diagram", render=False)
+        _draw_bedding(pv, plotter, bounds, level)
+        _title(plotter, title, window_size)
+        _frame(plotter, bounds, window_size)
+        plotter.screenshot(str(path))
+    finally:
+        plotter.close()
+
+
+def _wheel_grid(pv, fields: Fields, state: State, info: RunInfo):
+    """The deformed wheel with the von Mises stress (cells) and the pressure (nodes)."""
+    grid = _deformed(pv, fields, state)
+    grid.cell_data[VON_MISES_TITLE] = von_mises(fields.points, fields.cells, state.displacement,
+                                                info.young_modulus, info.poisson_ratio)
+    grid.point_data[PRESSURE_TITLE] = state.pressure
+    return grid
+
+
+def _draw_pictures(folder: str, out_dir: str, times: list[float],
+                   window_size: list[int]) -> list[str]:
+    """The two PNGs at each of ``times`` (output times); their paths."""
+    pv = _pyvista()
+    fields, info = read_fields(folder), read_run_info(folder)
+    written = []
+    for t in times:
+        state = fields.at(t)
+        grid = _wheel_grid(pv, fields, state, info)
+        head = f"t = {state.time:.4f} s, {info.kind} model"
+        for scalars, cmap, what, stem in (
+                (VON_MISES_TITLE, "viridis", "von Mises stress", "wheel_von_mises"),
+                (PRESSURE_TITLE, "plasma", "bedding pressure", "wheel_pressure")):
+            path = pathlib.Path(out_dir) / f"{stem}_t{state.time:.4f}.png"
+            _picture(pv, grid, scalars, cmap, f"{head}: {what}", info.level, window_size, path)
+            written.append(str(path))
+    return written
+
+
+def _draw_animation(folder: str, out_dir: str, times: list[float], window_size: list[int],
+                    fps: int) -> str:
+    """drive.gif of the frames at ``times`` (output times), one colour range and framing."""
+    pv = _pyvista()
+    fields, info = read_fields(folder), read_run_info(folder)
+    frames = [(fields.nearest(t), _wheel_grid(pv, fields, fields.at(t), info)) for t in times]
+    clim = _clim(np.concatenate([g[VON_MISES_TITLE] for _, g in frames]))
+    bounds = _content_bounds([g for _, g in frames], info.level)
+    path = pathlib.Path(out_dir) / "drive.gif"
+    plotter = _plotter(pv, window_size)
+    try:
+        plotter.open_gif(str(path), fps=fps)
+        _draw_bedding(pv, plotter, bounds, info.level)
+        _frame(plotter, bounds, window_size)
+        for t, grid in frames:
+            _add_wheel(plotter, grid, VON_MISES_TITLE, clim, "viridis", window_size)
+            _title(plotter, f"t = {t:.4f} s, {info.kind} model: von Mises stress", window_size)
+            plotter.write_frame()
+    finally:
+        plotter.close()
+    return str(path)
+
+
+def _draw(function, **kwargs):
+    """``function(**kwargs)`` (JSON in, JSON out), in a fresh Python process if need be.
+
+    The PyPI VTK wheels are built with the pre-C++11 std::string ABI, Debian's dolfinx with the
+    new one, and importing dolfinx leaves Python's dlopen flags at RTLD_GLOBAL: VTK's
+    std::regex code (used for the scalar-bar labels) then binds to dolfinx's copies of the same
+    template functions and aborts with std::bad_alloc. A process that has imported dolfinx
+    therefore draws in a child process that has not.
+    """
+    if "dolfinx" not in sys.modules:
+        return function(**kwargs)
+    env = dict(os.environ)
+    root = str(pathlib.Path(__file__).resolve().parents[1])
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [root, env.get("PYTHONPATH")]))
+    code = ("import json, sys; from fenics_rolling import pictures; "
+            "print(json.dumps(getattr(pictures, sys.argv[1])(**json.loads(sys.argv[2]))))")
+    child = subprocess.run([sys.executable, "-c", code, function.__name__, json.dumps(kwargs)],
+                           capture_output=True, text=True, env=env)
+    if child.returncode != 0:
+        raise RuntimeError(f"drawing in a child process failed ({child.returncode}):\n"
+                           + child.stderr[-3000:])
+    return json.loads(child.stdout.strip().splitlines()[-1])
+
+
+def render_wheel(folder: str | os.PathLike, out_dir: str | os.PathLike,
+                 times: list[float] | None = None,
+                 window_size: tuple[int, int] = (1000, 800)) -> list[pathlib.Path]:
+    """PNGs of the deformed wheel at ``times`` (snapped to output times; default
+    ``default_times``): ``wheel_von_mises_t<t>.png`` and ``wheel_pressure_t<t>.png`` each."""
+    _pyvista()
+    fields = read_fields(folder)
+    chosen = default_times(folder, fields) if times is None else sorted(
+        {fields.nearest(t) for t in times})
+    pathlib.Path(out_dir).mkdir(parents=True, exist_ok=True)
+    written = _draw(_draw_pictures, folder=str(folder), out_dir=str(out_dir), times=chosen,
+                    window_size=list(window_size))
+    return [pathlib.Path(p) for p in written]
+
+
+def _frame_times(times: np.ndarray, max_frames: int) -> np.ndarray:
+    """At most ``max_frames`` of ``times``, evenly spread, the first and last included."""
+    if len(times) <= max_frames:
+        return times
+    return times[np.unique(np.round(np.linspace(0, len(times) - 1, max_frames)).astype(int))]
+
+
+def animate_drive(folder: str | os.PathLike, out_dir: str | os.PathLike,
+                  max_frames: int = 120, window_size: tuple[int, int] = (640, 480),
+                  fps: int = 10) -> pathlib.Path:
+    """``drive.gif``: the wheel through the drive phase, coloured by the von Mises stress.
+
+    Every output time of the drive phase, evenly thinned to at most ``max_frames``; the colour
+    range and the framing (all of the wheel's path) are the same in every frame.
+    """
+    _pyvista()
+    fields = read_fields(folder)
+    times = _frame_times(phase_times(folder, fields)[1], max(1, max_frames))
+    if not len(times):
+        raise NothingToDraw(f"{fields.path}: no field output in the drive phase")
+    pathlib.Path(out_dir).mkdir(parents=True, exist_ok=True)
+    return pathlib.Path(_draw(_draw_animation, folder=str(folder), out_dir=str(out_dir),
+                              times=[float(t) for t in times], window_size=list(window_size),
+                              fps=fps))

@@ -1,0 +1,381 @@
+"""Figures of a run: the paper's Figs. 2-4, the contact patch over time, the energy audit.
+
+``plot_run(folder)`` reads a run folder (``timeseries.csv``, ``probes.csv``, ``patch.csv``,
+``run.json``; a diverged or interrupted run plots what it has) and writes PNGs into
+``folder/figures``:
+
+- ``fig2_rigid_body.png``: z1(t) with its deviation from the best straight line through the
+  drive phase, exaggerated by a factor (the paper used 20); the rigid-body slip s(t) with the
+  slip velocities v_x of the probe points while they are in the patch (paper, Fig. 2);
+- ``fig3_trajectory.png``: the path of a tread particle (the probe nearest the tread) relative
+  to the centre, with the undeformed support line dashed (Fig. 3);
+- ``fig4_forces.png``: F_N against F_T, and mu = F_T / F_N against s with the point-wise law
+  Eq. (9), -(2 kappa / pi) arctan(s / nu), for the scene's kappa and nu (Fig. 4);
+- ``patch.png``: the contact patch over time, the local slip velocity and the stick/slip state
+  of every tread node in contact, along x - z1 (leading edge up for forward motion), with the
+  patch edges;
+- ``energy.png``: the terms of the energy audit and its residual.
+
+Every figure draws the run's own numbers, read from its CSV files; nothing is recomputed but
+the straight-line fit of Fig. 2 and the law curve of Fig. 4. ``adhesion_zone`` summarises where
+the patch sticks: the mean position of its sticking nodes in the patch coordinate
+xi = (x - centre of patch) / half-length, +1 at the leading edge, -1 at the trailing edge.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import pathlib
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+#: Fig. 2's exaggeration of the deviation of z1 from a straight line (the paper's factor).
+DEFAULT_EXAGGERATION = 20.0
+#: A probe is drawn in Fig. 2 while it is this close to the support line (fraction of R).
+NEAR_CONTACT = 0.05
+#: The "late drive" of the summaries: its last this fraction.
+LATE = 0.5
+
+
+class PlotError(ValueError):
+    """A run folder that cannot be plotted: one line, exit status 2."""
+
+
+def _read_csv(path: pathlib.Path, text_columns=("phase",)) -> dict[str, np.ndarray]:
+    """Columns of a CSV file as arrays (floats; ``text_columns`` as strings); {} if absent."""
+    if not path.exists():
+        return {}
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return {}
+    out = {}
+    for key in rows[0]:
+        values = [r[key] for r in rows if r[key] is not None]
+        if len(values) != len(rows):        # a row cut short by an interrupted write
+            rows = [r for r in rows if all(v is not None for v in r.values())]
+            values = [r[key] for r in rows]
+        out[key] = np.array(values, dtype=str) if key in text_columns else \
+            np.array([float(v) for v in values])
+    n = min(len(v) for v in out.values())
+    return {k: v[:n] for k, v in out.items()}
+
+
+@dataclasses.dataclass
+class RunData:
+    """What a run folder holds, as arrays."""
+
+    folder: pathlib.Path
+    meta: dict
+    series: dict[str, np.ndarray]
+    probes: dict[str, np.ndarray]
+    patch: dict[str, np.ndarray]
+
+    @property
+    def scene(self) -> dict:
+        return self.meta.get("scene", {})
+
+    def drive(self) -> np.ndarray:
+        """Mask of the drive-phase rows of the time series (the initial dt = 0 row excluded)."""
+        s = self.series
+        return (s["phase"] == "drive") & (s["dt"] > 0) if s else np.zeros(0, bool)
+
+    def late(self) -> np.ndarray:
+        """Mask of the last ``LATE`` of the drive phase."""
+        drive = self.drive()
+        if not np.any(drive):
+            return drive
+        t = self.series["t"]
+        t0, t1 = t[drive][0], t[drive][-1]
+        return drive & (t >= t1 - LATE * (t1 - t0))
+
+
+def load_run(folder) -> RunData:
+    """Read a run folder; PlotError if it is not one."""
+    folder = pathlib.Path(folder)
+    if not folder.is_dir():
+        raise PlotError(f"run folder '{folder}' does not exist")
+    if not (folder / "timeseries.csv").exists() or not (folder / "run.json").exists():
+        raise PlotError(f"'{folder}' is not a run folder (no timeseries.csv or run.json)")
+    try:
+        meta = json.loads((folder / "run.json").read_text())
+        series = _read_csv(folder / "timeseries.csv")
+    except (OSError, ValueError) as err:
+        raise PlotError(f"cannot read the run in '{folder}': {err}") from None
+    if not series:
+        raise PlotError(f"'{folder}/timeseries.csv' holds no time step yet")
+    return RunData(folder, meta, series, _read_csv(folder / "probes.csv"),
+                   _read_csv(folder / "patch.csv"))
+
+
+def _figure(rows: int, cols: int = 1, size=(8.0, 6.0)):
+    fig = Figure(figsize=size)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(rows, cols, squeeze=False)
+    return fig, axes.ravel()
+
+
+def _save(fig, path: pathlib.Path) -> pathlib.Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
+# -- Fig. 2 -------------------------------------------------------------------------------------
+def figure_rigid_body(run: RunData, exaggeration: float = DEFAULT_EXAGGERATION):
+    """z1(t) and its exaggerated deviation from a straight line; s(t) and the probes' slip."""
+    s, drive = run.series, run.drive()
+    fig, (ax1, ax2) = _figure(2, size=(8.0, 6.5))
+    t, z1 = s["t"][drive], s["z1"][drive]
+    ax1.plot(t, z1, color="k", label=r"$\bar z_1$")
+    if len(t) >= 2:
+        fit = np.polyval(np.polyfit(t, z1, 1), t)
+        ax1.plot(t, fit + exaggeration * (z1 - fit), color="tab:red",
+                 label=f"straight line + {exaggeration:g} x deviation")
+    ax1.set_xlabel("t (s)")
+    ax1.set_ylabel(r"$\bar z_1$ (m)")
+    ax1.legend(loc="upper left")
+    ax2.plot(t, s["slip_velocity"][drive], color="k", label=r"rigid-body slip $\bar s$")
+    level = run.scene.get("bedding", {}).get("level", 0.0)
+    radius = run.scene.get("wheel", {}).get("outer_radius", 1.0)
+    p = run.probes
+    if p and np.any(drive):
+        for probe in np.unique(p["probe"]):
+            near = ((p["probe"] == probe) & (p["y"] - level < NEAR_CONTACT * radius)
+                    & (p["t"] >= t[0]))
+            if np.any(near):
+                ax2.plot(p["t"][near], p["vx"][near], ".", ms=3,
+                         label=f"probe {int(probe)} in the patch: $v_x$")
+    ax2.set_xlabel("t (s)")
+    ax2.set_ylabel("slip velocity (m/s)")
+    ax2.legend(loc="best", fontsize="small")
+    return fig
+
+
+# -- Fig. 3 -------------------------------------------------------------------------------------
+def tread_probe(run: RunData) -> int | None:
+    """The probe on the tread (within 2 % of the largest distance from the centre at the start)
+    that comes lowest, i.e. passes through the patch."""
+    p = run.probes
+    if not p:
+        return None
+    first = p["t"] == p["t"][0]
+    distance = np.hypot(p["x"][first] - run.series["z1"][0], p["y"][first] - run.series["z2"][0])
+    candidates = p["probe"][first][distance >= 0.98 * np.max(distance)]
+    lowest = [np.min(p["y"][p["probe"] == c]) for c in candidates]
+    return int(candidates[int(np.argmin(lowest))])
+
+
+def figure_trajectory(run: RunData):
+    """The path of the tread probe relative to the centre, and the support line (dashed)."""
+    fig, (ax,) = _figure(1, size=(6.5, 6.0))
+    probe = tread_probe(run)
+    s, p = run.series, run.probes
+    level = run.scene.get("bedding", {}).get("level", 0.0)
+    radius = run.scene.get("wheel", {}).get("outer_radius", 1.0)
+    drive = run.drive()
+    support = level - (np.mean(s["z2"][drive]) if np.any(drive) else s["z2"][-1])
+    if probe is not None:
+        mine = p["probe"] == probe
+        t = p["t"][mine]
+        x = p["x"][mine] - np.interp(t, s["t"], s["z1"])
+        y = p["y"][mine] - np.interp(t, s["t"], s["z2"])
+        ax.plot(x, y, color="k", lw=0.8, label=f"probe {probe}, relative to the centre")
+        pad = 0.15 * max(np.ptp(x), np.ptp(y), 1e-3 * radius)
+        ax.set_xlim(np.min(x) - pad, np.max(x) + pad)
+        ax.set_ylim(min(np.min(y), support) - pad, np.max(y) + pad)
+    ax.axhline(support, ls="--", color="tab:brown", label="undeformed support line")
+    phi = np.linspace(0.0, 2.0 * math.pi, 361)
+    ax.plot(radius * np.cos(phi), radius * np.sin(phi), ":", color="grey", lw=0.8,
+            label="undeformed tread")
+    ax.set_aspect("equal")
+    ax.set_xlabel(r"$x - \bar z_1$ (m)")
+    ax.set_ylabel(r"$y - \bar z_2$ (m)")
+    ax.legend(loc="upper right", fontsize="small")
+    return fig
+
+
+# -- Fig. 4 -------------------------------------------------------------------------------------
+def friction_law(slip: np.ndarray, coefficient: float, regularisation: float) -> np.ndarray:
+    """mu(s) = -(2 kappa / pi) arctan(s / nu), Eq. (9) divided by p_n."""
+    return -(2.0 * coefficient / math.pi) * np.arctan(slip / regularisation)
+
+
+def figure_forces(run: RunData):
+    """F_N against F_T; mu against s with Eq. (9)."""
+    s, drive = run.series, run.drive()
+    fig, (ax1, ax2) = _figure(1, 2, size=(11.0, 4.8))
+    ax1.plot(s["tangential_force"][drive], s["normal_force"][drive], color="k", lw=0.6)
+    ax1.set_xlabel(r"$F_T$ (N/m)")
+    ax1.set_ylabel(r"$F_N$ (N/m)")
+    ax1.set_title("normal against tangential force (drive)")
+    slip, mu = s["slip_velocity"][drive], s["friction_ratio"][drive]
+    ax2.plot(slip, mu, ".", ms=2.5, color="k", label=r"run: $\bar\mu = F_T/F_N$ vs $\bar s$")
+    friction = run.scene.get("friction", {})
+    kappa = friction.get("coefficient", 1.0)
+    nu = friction.get("regularisation_velocity", 1e-4)
+    span = max(np.nanmax(np.abs(slip)) if len(slip) else 0.0, 5.0 * nu)
+    grid = np.linspace(-span, span, 401)
+    ax2.plot(grid, friction_law(grid, kappa, nu), color="tab:blue",
+             label=fr"Eq. (9): $\kappa$ = {kappa:g}, $\nu$ = {nu:g} m/s")
+    ax2.set_xlabel(r"$\bar s$ (m/s)")
+    ax2.set_ylabel(r"$\bar\mu$")
+    ax2.legend(loc="best", fontsize="small")
+    return fig
+
+
+# -- the contact patch ----------------------------------------------------------------------------
+def direction(run: RunData) -> float:
+    """+1 if the wheel moves forward (+x) over the drive, else -1: the leading edge's side."""
+    drive = run.drive()
+    if not np.any(drive):
+        return 1.0
+    return 1.0 if np.mean(run.series["v1"][drive]) >= 0.0 else -1.0
+
+
+def patch_edges(patch: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, min x_rel, max x_rel) of the nodes in contact at each time."""
+    if not patch:
+        return np.zeros(0), np.zeros(0), np.zeros(0)
+    t, x = patch["t"], patch["x_rel"]
+    times, index = np.unique(t, return_inverse=True)
+    low = np.full(len(times), np.inf)
+    high = np.full(len(times), -np.inf)
+    np.minimum.at(low, index, x)
+    np.maximum.at(high, index, x)
+    return times, low, high
+
+
+def adhesion_zone(run: RunData, t_from: float | None = None) -> dict:
+    """Where the patch sticks, after ``t_from`` (default: the late drive).
+
+    xi = sign (x_rel - patch centre) / half-length per node, with sign = ``direction``, so
+    xi = +1 is the leading edge. Returns the stick fraction of the nodes in contact, the mean
+    xi of the sticking ones, and the fractions of sticking nodes in the leading and trailing
+    halves.
+    """
+    patch = run.patch
+    if not patch:
+        return {"rows": 0}
+    if t_from is None:
+        late = run.late()
+        t_from = run.series["t"][late][0] if np.any(late) else -np.inf
+    times, low, high = patch_edges(patch)
+    index = np.searchsorted(times, patch["t"])
+    centre = 0.5 * (low + high)[index]
+    half = np.maximum(0.5 * (high - low)[index], 1e-300)
+    xi = direction(run) * (patch["x_rel"] - centre) / half
+    keep = (patch["t"] >= t_from) & ((high - low)[index] > 0.0)
+    stick = keep & (patch["stick"] > 0.5)
+    n_stick = int(np.sum(stick))
+    return {
+        "rows": int(np.sum(keep)),
+        "t_from": float(t_from),
+        "stick_fraction": n_stick / max(int(np.sum(keep)), 1),
+        "mean_xi_stick": float(np.mean(xi[stick])) if n_stick else float("nan"),
+        "leading_half": float(np.mean(xi[stick] > 0.0)) if n_stick else float("nan"),
+        "trailing_half": float(np.mean(xi[stick] < 0.0)) if n_stick else float("nan"),
+    }
+
+
+def figure_patch(run: RunData):
+    """Space-time maps of the patch: local slip velocity, and stick (dark) / slip (light)."""
+    fig, (ax1, ax2) = _figure(2, size=(9.0, 7.0))
+    patch = run.patch
+    sign = direction(run)
+    if patch:
+        t, x = patch["t"], sign * patch["x_rel"]
+        slip = patch["slip"]
+        # colour range: the 98th percentile of |slip|, so that a push's first steps do not
+        # wash out the rest
+        limit = max(float(np.percentile(np.abs(slip), 98.0)), 1e-12)
+        art = ax1.scatter(t, x, c=slip, s=6, marker="s", cmap="coolwarm", vmin=-limit,
+                          vmax=limit, linewidths=0)
+        fig.colorbar(art, ax=ax1, label="slip velocity $v_x$ (m/s)")
+        stick = patch["stick"] > 0.5
+        ax2.scatter(t[~stick], x[~stick], s=6, marker="s", color="tab:orange", linewidths=0,
+                    label="slip")
+        ax2.scatter(t[stick], x[stick], s=6, marker="s", color="tab:blue", linewidths=0,
+                    label="stick (friction > 90 % of $\\kappa p_n$)")
+        times, low, high = patch_edges(patch)
+        for ax in (ax1, ax2):
+            edges = sorted((sign * low, sign * high), key=lambda e: np.mean(e))
+            ax.plot(times, edges[1], color="k", lw=0.7, label="leading edge")
+            ax.plot(times, edges[0], color="grey", lw=0.7, label="trailing edge")
+    for ax in (ax1, ax2):
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel(r"$\pm(x - \bar z_1)$ (m), leading edge up")
+    if patch:
+        ax2.legend(loc="upper left", fontsize="small", markerscale=2)
+    ax1.set_title("tread nodes in contact" if patch else "no patch.csv in this run")
+    return fig
+
+
+# -- the energy audit -----------------------------------------------------------------------------
+ENERGY_TERMS = ("kinetic_energy", "strain_energy", "bedding_energy", "gravity_energy",
+                "external_work", "viscous_dissipation", "friction_dissipation",
+                "settle_dissipation", "energy_residual")
+
+
+def figure_energy(run: RunData):
+    """Each term of the energy audit (J/m) and, below, its residual."""
+    s = run.series
+    fig, (ax1, ax2) = _figure(2, size=(8.0, 6.5))
+    for name in ENERGY_TERMS[:-1]:
+        ax1.plot(s["t"], s[name], label=name.replace("_", " "))
+    ax1.set_ylabel("energy (J/m)")
+    ax1.legend(loc="best", fontsize="small", ncol=2)
+    ax2.plot(s["t"], s["energy_residual"], color="k")
+    ax2.set_ylabel("energy residual (J/m)")
+    for ax in (ax1, ax2):
+        ax.set_xlabel("t (s)")
+    return fig
+
+
+FIGURES = {
+    "fig2_rigid_body.png": figure_rigid_body,
+    "fig3_trajectory.png": figure_trajectory,
+    "fig4_forces.png": figure_forces,
+    "patch.png": figure_patch,
+    "energy.png": figure_energy,
+}
+
+
+def plot_run(folder, exaggeration: float = DEFAULT_EXAGGERATION) -> list[pathlib.Path]:
+    """Write the figures of a run into ``folder/figures``; returns their paths."""
+    run = load_run(folder)
+    out = run.folder / "figures"
+    out.mkdir(exist_ok=True)
+    files = []
+    for name, build in FIGURES.items():
+        fig = build(run, exaggeration) if build is figure_rigid_body else build(run)
+        files.append(_save(fig, out / name))
+    return files
+
+
+def plot_folder(folder, exaggeration: float = DEFAULT_EXAGGERATION,
+                pictures: bool = True) -> tuple[list[pathlib.Path], str]:
+    """Figures, wheel pictures (if pyvista and the fields are there) and the report.
+
+    Returns the files written and a note on what was skipped ("" if nothing).
+    """
+    from fenics_rolling import report
+
+    figures = plot_run(folder, exaggeration)
+    out, note, shots = pathlib.Path(folder) / "figures", "", []
+    if pictures and not (pathlib.Path(folder) / "fields.h5").exists():
+        note = "no fields.h5: no wheel pictures"
+    elif pictures:
+        try:
+            from fenics_rolling import pictures as wheel
+
+            shots = wheel.render_wheel(folder, out) + [wheel.animate_drive(folder, out)]
+        except RuntimeError as err:        # pyvista missing, or no field in the drive phase
+            note = f"no wheel pictures: {err}"
+    report.write_report(folder, figures, shots, note)
+    return figures + shots, note
