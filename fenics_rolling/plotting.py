@@ -150,7 +150,7 @@ def figure_rigid_body(run: RunData, exaggeration: float = DEFAULT_EXAGGERATION):
                     & (p["t"] >= t[0]))
             if np.any(near):
                 ax2.plot(p["t"][near], p["vx"][near], ".", ms=3,
-                         label=f"probe {int(probe)} in the patch: $v_x$")
+                         label=f"probe {int(probe)} near the patch: $v_x$")
     ax2.set_xlabel("t (s)")
     ax2.set_ylabel("slip velocity (m/s)")
     ax2.legend(loc="best", fontsize="small")
