@@ -44,10 +44,12 @@ from fenics_rolling.solver import SolveResult
 
 
 def create_problem(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD) -> RollingProblem:
-    """The problem of the scene's ``model.kind``."""
-    if scene.model.kind == "nonlinear":
-        return RollingProblem(scene, comm)
-    return LinearisedProblem(scene, comm)
+    """The problem of the scene's ``model.kind`` (and, for "nonlinear", its solver)."""
+    if scene.model.kind != "nonlinear":
+        return LinearisedProblem(scene, comm)
+    if scene.solver.snes_type == "condensed":
+        return StoredTangentProblem(scene, comm)
+    return RollingProblem(scene, comm)
 
 
 def rotation(alpha: float) -> np.ndarray:
@@ -246,6 +248,33 @@ class LinearisedProblem(RollingProblem):
         if name == "strain_energy":
             return 0.5 * self._energy_form(u_el)
         return float(self.params.retardation_time.value) * self._energy_form(u_rate)
+
+
+class StoredTangentProblem(LinearisedProblem):
+    """The nonlinear model (its residual, Eq. (5) with the full F, and its diagnostics), solved
+    by ``CondensedNewton``: the corotational linear tangent, factorised once per step size,
+    with the exact contact block.
+
+    The residual, the tolerance and hence the solution are the nonlinear kind's; only the
+    iteration differs. The tangent misses the difference between SVK at finite strain and the
+    corotated Hooke tangent, O(strain), so convergence is linear with about that factor. On
+    the default scene that costs 4.3 iterations per step instead of Newton's 3.3, at a sixth
+    of the cost per iteration (benchmarks/README.md).
+    """
+
+    def __init__(self, scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
+        super().__init__(scene, comm)
+        self.corotational = True            # the tangent's frame follows the rigid rotation
+
+    def _build_residual(self) -> None:
+        LinearisedProblem._build_residual(self)     # boundary forms, contact block, K
+        RollingProblem._build_residual(self)        # the nonlinear residual
+
+    def assemble_residual(self, b: PETSc.Vec) -> None:
+        RollingProblem.assemble_residual(self, b)
+
+    def scalar(self, name: str) -> float:
+        return RollingProblem.scalar(self, name)
 
 
 def tread_dofs(problem: LinearisedProblem, comm: MPI.Comm) -> np.ndarray:

@@ -498,7 +498,11 @@ class Solver:
     """Nonlinear solver settings.
 
     Attributes:
-        snes_type: PETSc SNES type, ``"newtontr"`` or ``"newtonls"``.
+        snes_type: The nonlinear kind's solver: the PETSc SNES types ``"newtontr"`` or
+            ``"newtonls"`` (Newton, Jacobian assembled and factorised every iteration), or
+            ``"condensed"``: the linear kinds' condensed Newton on the nonlinear residual (its
+            tangent is the stored corotational linear one plus the exact contact block; see
+            ``linearised.CondensedNewton``). The linear kinds always use the condensed one.
         max_iterations: Maximum Newton iterations per step (-), >= 1.
         force_tolerance: Residual tolerance relative to the total weight (-), > 0.
         max_retries: Time-step halvings per step before giving up (-), >= 0.
@@ -515,7 +519,7 @@ class Solver:
 
     def __post_init__(self) -> None:
         check = _Checker(self, "solver")
-        check.choice("snes_type", ("newtontr", "newtonls"))
+        check.choice("snes_type", ("newtontr", "newtonls", "condensed"))
         check.integer("max_iterations", ge=1)
         check.real("force_tolerance", gt=0.0)
         check.integer("max_retries", ge=0)

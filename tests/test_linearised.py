@@ -297,3 +297,25 @@ def test_condensed_newton_step_solves_the_tangent_system(backend):
     Ty.axpy(1.0, work)
     Ty.axpy(-1.0, solver.b)
     assert Ty.norm() <= 1e-9 * solver.b.norm()
+
+
+@pytest.mark.mpi
+def test_condensed_solver_reproduces_newton_on_the_nonlinear_kind():
+    """solver.snes_type = "condensed" solves the nonlinear kind's own residual with the stored
+    corotational tangent: the same solution as SNES Newton, to the solver tolerance (here
+    1e-9 of the weight on the residual, so the series agree to ~1e-7 of their scale over
+    settle and a stick/slip drive; asserted 1e-5), in fewer factorisations (one per step size)."""
+    scene = ["time.settle_time=0.1", "loads.ramp_time=0.04", "time.drive_time=0.1",
+             "solver.force_tolerance=1e-9"]
+    runs = {}
+    for solver in ("newtontr", "condensed"):
+        runs[solver] = simulation("model.kind=nonlinear", f"solver.snes_type={solver}", *scene)
+        runs[solver].run()
+    newton, condensed = runs["newtontr"], runs["condensed"]
+    assert condensed.solver.type == "condensed-newton" and condensed.solver.factorisations == 1
+    assert len(newton.rows) == len(condensed.rows)
+    for name in ("z1", "z2", "v1", "omega", "slip_velocity", "tangential_force",
+                 "normal_force", "strain_energy", "energy_residual"):
+        a = np.array([r[name] for r in newton.rows])
+        b = np.array([r[name] for r in condensed.rows])
+        assert np.max(np.abs(a - b)) <= 1e-5 * np.max(np.abs(a)), name
