@@ -1,7 +1,9 @@
 """One PETSc SNES per scene, options prefix ``rolling_``, MUMPS LU by default.
 
-Defaults are written into the PETSc options database under the prefix only where the user has
-not set them, then ``setFromOptions`` reads everything, so ``-rolling_snes_monitor``,
+The scene's solver type, tolerances and iteration limit are set on the SNES itself, and the
+scene-independent defaults (LU with MUMPS, the line search) go into the PETSc options database
+under the prefix where the user has not set them; then ``setFromOptions`` reads the user's
+options over both, so ``-rolling_snes_monitor``,
 ``-rolling_snes_type newtonls -rolling_snes_linesearch_type bt`` and the like work from the
 command line (or ``PETSC_OPTIONS``). The solver never writes UFL.
 """
@@ -41,11 +43,8 @@ class NewtonSolver:
         self.timers = {"assembly": 0.0, "solve": 0.0}
         self.reasons: dict[int, int] = {}   # SNES converged/diverged reason -> count
         opts = PETSc.Options()
-        defaults = {
-            "snes_type": snes_type,
-            "snes_max_it": max_iterations,
-            "snes_atol": atol,
-            "snes_rtol": rtol,
+        # The same for every scene: written into the options database where not set there.
+        constant = {
             "snes_stol": 0.0,
             "snes_linesearch_type": "bt",
             "snes_divergence_tolerance": -1,
@@ -53,11 +52,15 @@ class NewtonSolver:
             "pc_type": "lu",
             "pc_factor_mat_solver_type": "mumps",
         }
-        for key, value in defaults.items():
+        for key, value in constant.items():
             if not opts.hasName(PREFIX + key):
                 opts[PREFIX + key] = value
         snes = PETSc.SNES().create(comm)
         snes.setOptionsPrefix(PREFIX)
+        # The scene's own values are set on this SNES, not in the (process-wide) database: a
+        # command-line option still overrides them in setFromOptions, an earlier scene does not.
+        snes.setType(snes_type)
+        snes.setTolerances(rtol=rtol, atol=atol, max_it=max_iterations)
         snes.setFunction(self._residual, self.b)
         snes.setJacobian(self._jacobian, self.A)
         snes.setFromOptions()
