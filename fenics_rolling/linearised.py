@@ -37,7 +37,7 @@ from dolfinx import fem
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from fenics_rolling import compat, geometry
+from fenics_rolling import compat
 from fenics_rolling.problem import RollingProblem
 from fenics_rolling.scene import Scene
 from fenics_rolling.solver import SolveResult
@@ -114,7 +114,8 @@ class LinearisedProblem(RollingProblem):
         return compat.petsc_vector(f).array_r.reshape(-1, 2)
 
     def _fit(self, d: np.ndarray):
-        """Rigid motion fitted to the owned displacement rows d: (z, alpha, grad alpha vector)."""
+        """Rigid motion fitted to the owned displacement rows d: (z, alpha, (c, s)), with c and s
+        the weighted sums whose atan2 is alpha (``_grad_alpha`` takes them)."""
         vec = self._state
         vec.array[:] = d.ravel()
         mass = self._mass
@@ -268,7 +269,7 @@ class StoredTangentProblem(LinearisedProblem):
 
     def _build_residual(self) -> None:
         LinearisedProblem._build_residual(self)     # boundary forms, contact block, K
-        RollingProblem._build_residual(self)        # the nonlinear residual
+        self.residual_form = compat.create_form(self._residual())   # no Jacobian needed
 
     def assemble_residual(self, b: PETSc.Vec) -> None:
         RollingProblem.assemble_residual(self, b)
@@ -278,13 +279,10 @@ class StoredTangentProblem(LinearisedProblem):
 
 
 def tread_dofs(problem: LinearisedProblem, comm: MPI.Comm) -> np.ndarray:
-    """Global dof numbers (x and y of each node, sorted) of every node on the tread."""
-    imap = problem.V.dofmap.index_map
-    facets = problem.wheel.facet_tags.find(geometry.TREAD)
-    local = compat.locate_dofs(problem.V, problem.msh.topology.dim - 1, facets)
-    # ghosts included: a node owned by one rank may lie on tread facets of another's cells only
-    nodes = imap.local_to_global(local)
-    nodes = np.unique(np.concatenate(comm.allgather(nodes)))
+    """Global dof numbers (x and y of each node, sorted) of every node on the tread, from the
+    tread nodes of every rank (ghosts included: a node owned by one rank may lie on tread
+    facets of another's cells only)."""
+    nodes = np.unique(np.concatenate(comm.allgather(problem.tread_nodes()[1])))
     return np.column_stack((2 * nodes, 2 * nodes + 1)).ravel()
 
 
@@ -432,7 +430,6 @@ class CondensedNewton:
         self.reasons: dict[int, int] = {}
         self.factorisations = 0
         self.monitor = options.hasName("rolling_snes_monitor")
-        self.history: list[float] = []
 
     @property
     def type(self) -> str:
@@ -553,7 +550,6 @@ class CondensedNewton:
         u = compat.petsc_vector(p.u)
         entry = self._factor()
         norm = norm0 = self._residual()
-        self.history = [norm]
         iterations, converged = 0, False
         while True:
             if self.monitor and self.comm.rank == 0:
@@ -576,7 +572,6 @@ class CondensedNewton:
                     break
                 step *= 0.5
             norm = trial
-            self.history.append(norm)
             iterations += 1
             if not decreased:      # as SNES's DIVERGED_LINE_SEARCH: the step is retried
                 break

@@ -47,23 +47,21 @@ class PlotError(ValueError):
 
 
 def _read_csv(path: pathlib.Path, text_columns=("phase",)) -> dict[str, np.ndarray]:
-    """Columns of a CSV file as arrays (floats; ``text_columns`` as strings); {} if absent."""
+    """Columns of a CSV file as arrays (floats; ``text_columns`` as strings); {} if absent.
+
+    Rows are written and flushed whole, so a last line without its newline is one that an
+    interrupted write cut short: it is left out.
+    """
     if not path.exists():
         return {}
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
+    lines = path.read_text().splitlines(keepends=True)
+    if lines and not lines[-1].endswith("\n"):
+        lines = lines[:-1]
+    rows = [r for r in csv.DictReader(lines) if None not in r.values()]
     if not rows:
         return {}
-    out = {}
-    for key in rows[0]:
-        values = [r[key] for r in rows if r[key] is not None]
-        if len(values) != len(rows):        # a row cut short by an interrupted write
-            rows = [r for r in rows if all(v is not None for v in r.values())]
-            values = [r[key] for r in rows]
-        out[key] = np.array(values, dtype=str) if key in text_columns else \
-            np.array([float(v) for v in values])
-    n = min(len(v) for v in out.values())
-    return {k: v[:n] for k, v in out.items()}
+    return {key: np.array([r[key] for r in rows], dtype=str) if key in text_columns
+            else np.array([float(r[key]) for r in rows]) for key in rows[0]}
 
 
 @dataclasses.dataclass

@@ -106,7 +106,8 @@ class RollingProblem:
         return (forms.delta_W_contact(traction, phi, m.ds_tread),
                 forms.delta_W_ext(hub, phi, m.ds_hub))
 
-    def _build_residual(self) -> None:
+    def _residual(self):
+        """The residual of Eq. (5), a UFL form in the unknown u (full F, generalised-alpha)."""
         m, it, c = self.measures, self.integrator, self.params
         lmbda, mu, rho = c.lame_lambda, c.lame_mu, c.density
         phi = ufl.TestFunction(self.V)
@@ -118,9 +119,13 @@ class RollingProblem:
              + forms.delta_W_settle(rho, v_f, phi, it.settle_damping, m.dx, lm, ds_lm)
              + forms.delta_W_grav(rho, self.loads.gravity, phi, m.dx, lm, ds_lm)
              + sum(self._boundary_terms(u_f, v_f, phi)))
-        J = ufl.derivative(R, self.u, ufl.TrialFunction(self.V))
+        return R
+
+    def _build_residual(self) -> None:
+        R = self._residual()
         self.residual_form = compat.create_form(R)
-        self.jacobian_form = compat.create_form(J)
+        self.jacobian_form = compat.create_form(
+            ufl.derivative(R, self.u, ufl.TrialFunction(self.V)))
 
     def assemble_residual(self, b) -> None:
         """Assemble the residual at the current unknown ``u`` into the PETSc vector ``b``."""
@@ -248,7 +253,7 @@ class RollingProblem:
         """Interpolate the bedding pressure into the output field."""
         self.pressure.interpolate(self._pressure_expr)
 
-    def _tread_nodes(self):
+    def tread_nodes(self):
         """Local node numbers (ghosts included), global numbers, reference angles (from the
         lowest tread point, counter-clockwise) and reference coordinates of the tread nodes."""
         if self._tread is None:
@@ -267,7 +272,7 @@ class RollingProblem:
         see ``output.PATCH_COLUMNS``. Nodal values, each node once (ghost copies dropped).
         """
         c, law = self.params, self.scene.friction.law
-        local, glob, theta, X = self._tread_nodes()
+        local, glob, theta, X = self.tread_nodes()
         u = self.u_n.x.array.reshape(-1, 2)[local]
         v = self.v_n.x.array.reshape(-1, 2)[local]
         y = X[:, 1] + u[:, 1]
