@@ -37,7 +37,7 @@ from dolfinx import fem
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from fenics_rolling import compat
+from fenics_rolling import compat, profiling
 from fenics_rolling.problem import RollingProblem
 from fenics_rolling.scene import Scene
 from fenics_rolling.solver import SolveResult
@@ -426,7 +426,6 @@ class CondensedNewton:
         self._on_tread[self.tread] = True
         options = PETSc.Options()
         self.backend = options.getString("rolling_bulk_factor", "redundant")
-        self.timers = {"assembly": 0.0, "solve": 0.0, "factorisation": 0.0}
         self.reasons: dict[int, int] = {}
         self.factorisations = 0
         self.monitor = options.hasName("rolling_snes_monitor")
@@ -445,7 +444,7 @@ class CondensedNewton:
             if (math.isclose(entry["a_mass"], a_mass, rel_tol=self.SAME_STEP)
                     and math.isclose(entry["a_stiff"], a_stiff, rel_tol=self.SAME_STEP)):
                 return entry
-        t = PETSc.Log.getTime()
+        clock = profiling.timer("factorisation")
         p = self.problem
         A = p.K.duplicate(copy=True)
         A.scale(a_stiff)
@@ -459,7 +458,7 @@ class CondensedNewton:
             self._release(old)
         del self._factors[self.CACHE:]
         self.factorisations += 1
-        self.timers["factorisation"] += PETSc.Log.getTime() - t
+        clock.stop()
         return entry
 
     @staticmethod
@@ -503,19 +502,17 @@ class CondensedNewton:
         missing = positions[~entry["known"][positions]]
         if len(missing) == 0:
             return
-        t = PETSc.Log.getTime()
-        entry["G"][:, missing] = entry["factor"].compliance(self.tread, missing)
+        with profiling.timer("factorisation"):
+            entry["G"][:, missing] = entry["factor"].compliance(self.tread, missing)
         entry["known"][missing] = True
-        self.timers["factorisation"] += PETSc.Log.getTime() - t
 
     def _step(self, entry: dict, D: np.ndarray) -> None:
         """Solve T dx = b for the Newton correction, into ``self._y`` (global frame)."""
         factor, G = entry["factor"], entry["G"]
         self.b.copy(self._rb)
         self._rotate(self._rb, D.T)
-        t = PETSc.Log.getTime()
-        active, Kc = self._contact_block()
-        self.timers["assembly"] += PETSc.Log.getTime() - t
+        with profiling.timer("jacobian assembly"):
+            active, Kc = self._contact_block()
         factor.solve(self._rb, self._y)
         if len(active):
             n = len(active) // 2
@@ -532,9 +529,8 @@ class CondensedNewton:
         self._rotate(self._y, D)
 
     def _residual(self) -> float:
-        t = PETSc.Log.getTime()
-        self.problem.assemble_residual(self.b)
-        self.timers["assembly"] += PETSc.Log.getTime() - t
+        with profiling.timer("residual assembly"):
+            self.problem.assemble_residual(self.b)
         return self.b.norm()
 
     def solve(self) -> SolveResult:
@@ -545,7 +541,6 @@ class CondensedNewton:
         throw a tread point across the stick region and back (PETSc's SNES does the same with
         its line search or trust region in the nonlinear kind).
         """
-        t0 = PETSc.Log.getTime()
         p = self.problem
         u = compat.petsc_vector(p.u)
         entry = self._factor()
@@ -578,7 +573,6 @@ class CondensedNewton:
         reason = (2 if norm <= self.atol else 3) if converged else (
             -5 if iterations >= self.max_iterations else -6)
         self.reasons[reason] = self.reasons.get(reason, 0) + 1
-        self.timers["solve"] += PETSc.Log.getTime() - t0
         return SolveResult(converged, iterations, reason, norm)
 
     def destroy(self) -> None:

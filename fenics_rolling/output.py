@@ -146,7 +146,6 @@ class RunOutput:
     def __init__(self, folder: pathlib.Path, comm: MPI.Comm, msh, write_fields: bool):
         self.folder = folder
         self.comm = comm
-        self.time_output = 0.0
         self._closed = False
         self._ts = self._probes = self._patch = None
         if comm.rank == 0:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 import typing
 
 import numpy as np
@@ -20,7 +19,7 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from fenics_rolling import compat, contact, forms, geometry, kinematics, materials
+from fenics_rolling import compat, contact, forms, geometry, kinematics, materials, profiling
 from fenics_rolling.scene import Scene
 from fenics_rolling.solver import NewtonSolver
 
@@ -43,12 +42,12 @@ class RollingProblem:
     def __init__(self, scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
         self.scene = scene
         self.comm = comm
-        start = time.perf_counter()
         w = scene.wheel
-        self.wheel = geometry.build_wheel_2d(comm, scene.reference_centre, w.outer_radius,
-                                             w.hub_radius, scene.mesh.size, scene.mesh.degree,
-                                             scene.mesh.tread_size)
-        self.time_mesh = time.perf_counter() - start
+        with profiling.timer("mesh") as clock:
+            self.wheel = geometry.build_wheel_2d(comm, scene.reference_centre, w.outer_radius,
+                                                 w.hub_radius, scene.mesh.size,
+                                                 scene.mesh.degree, scene.mesh.tread_size)
+        self.time_mesh = clock.elapsed()[0]
         msh = self.wheel.msh
         self.msh = msh
         self.V = compat.vector_space(msh, scene.mesh.degree)
@@ -68,10 +67,10 @@ class RollingProblem:
                                               scene.solver.contact_quadrature_degree)
         self.matrix_assemblies = 0
         self._tread = None
-        start = time.perf_counter()
-        self._build_residual()
-        self._build_diagnostics()
-        self.time_jit = time.perf_counter() - start   # JIT (or cache load) + one-off assembly
+        with profiling.timer("jit") as clock:    # JIT (or cache load) + one-off assembly
+            self._build_residual()
+            self._build_diagnostics()
+        self.time_jit = clock.elapsed()[0]
 
     # -- parameters ---------------------------------------------------------------------------
     @property

@@ -9,7 +9,7 @@ import time
 
 from mpi4py import MPI
 
-from fenics_rolling import __version__, output
+from fenics_rolling import __version__, output, profiling
 from fenics_rolling.scene import scene_to_dict
 from fenics_rolling.simulation import RunDiverged, RunInterrupted, Simulation
 
@@ -76,13 +76,14 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     meta = {"status": "running", "scene_source": scene_source, "started": started,
             "scene": scene_to_dict(scene), "versions": versions(), "processes": comm.size}
-    files = sim = None
+    files = sim = summary = None
     code = 0
     try:
         sim = Simulation(scene, comm, progress=progress, stop_requested=stop)
         probes = output.ProbeSet(sim.problem.msh, scene.output.probes, scene.reference_centre,
                                  scene.wheel.outer_radius)
-        files = output.RunOutput(folder, comm, sim.problem.msh, scene.output.fields)
+        with profiling.timer("output"):
+            files = output.RunOutput(folder, comm, sim.problem.msh, scene.output.fields)
         sim.output, sim.probes = files, probes
         meta["dofs"] = sim.problem.num_dofs
         files.write_json(meta)
@@ -103,15 +104,19 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
         code = EXIT_INTERRUPTED
     finally:
         if files is not None:
-            files.close()
+            with profiling.timer("output"):
+                files.close()
         if sim is not None:
-            meta.update(sim.summary())
+            summary = sim.summary()
+            meta.update(summary)
             meta["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
             if files is not None:
                 files.write_json(meta)
         stop.restore()
-    if code == 0 and sim is not None:
-        s = sim.summary()
+    if summary is not None:
+        _say(comm, profiling.format_profile(summary["profile"], summary["newton"]["steps"]))
+    if code == 0 and summary is not None:
+        s = summary
         n = s["newton"]
         _say(comm, f"fenics-rolling: completed {n['steps']} steps in {s['timings']['total']:.1f} s "
                    f"({1e3 * s['timings']['per_step']:.1f} ms/step, "

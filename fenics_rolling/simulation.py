@@ -31,13 +31,12 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
-import time as _time
 
 import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from fenics_rolling import compat
+from fenics_rolling import compat, profiling
 from fenics_rolling.linearised import create_problem
 from fenics_rolling.scene import Scene
 
@@ -95,7 +94,7 @@ class Simulation:
 
     def __init__(self, scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD, output=None,
                  probes=None, progress: bool = False, stop_requested=None):
-        self.t_start = _time.perf_counter()
+        self.profile = profiling.Profile(comm)
         self.scene = scene
         self.comm = comm
         self.output = output
@@ -125,7 +124,6 @@ class Simulation:
         self.rows: list[dict] = []
         self.phase = "settle"
         self.settle_imbalance = float("nan")
-        self.time_output = 0.0
         self.status = "running"
         self.message = ""
         self._steps_since_output = 0
@@ -223,7 +221,8 @@ class Simulation:
         # (median initial drive residual 23 N instead of 95 N; benchmarks/README.md).
         a_pred = -(1.0 - gamma) / gamma * a_n
         u[:] = u_n + dt * v_n + dt * dt * ((0.5 - beta) * a_n + beta * a_pred)
-        result = self.solver.solve()
+        with self.profile.remainder("solve"):
+            result = self.solver.solve()
         self.stats["newton_iterations"] += result.iterations
         if not result.converged:
             self.stats["failed_solves"] += 1
@@ -327,6 +326,29 @@ class Simulation:
         return powers
 
     def _record(self, dt: float, iterations: int, retries: int) -> None:
+        with profiling.timer("rigid-body integrals"):
+            row = self._diagnostics(dt, iterations, retries)
+        self.rows.append(row)
+        self._check_validity(row["alpha"])
+        self._adapt_settle_damping(self.scene.reference_centre[1] - row["z2"])
+        if self.output is not None:
+            with profiling.timer("output"):
+                self.output.write_row(row)
+                self.output.write_patch(self.t, self.problem.patch_rows(row["z1"]))
+                if self.probes is not None:
+                    self.output.write_probes(self.t, self.probes.evaluate(self.problem.u_n,
+                                                                          self.problem.v_n))
+            self._steps_since_output += 1
+            if self._steps_since_output >= self.scene.output.every or dt == 0.0:
+                self.write_fields()
+        if self.progress and self.t >= self._next_progress:
+            self._next_progress = self.t + 0.02 * max(self.end_time, 1e-12)
+            print(f"  t = {self.t:8.4f} s  {self.phase:6s}  dt = {dt:.2e}  newton = {iterations:2d}"
+                  f"  v = {row['v1']:+.4f} m/s  slip = {row['slip_velocity']:+.3e} m/s  "
+                  f"F_T/F_N = {row['friction_ratio']:+.3f}", flush=True)
+
+    def _diagnostics(self, dt: float, iterations: int, retries: int) -> dict:
+        """The time-series row of the stored state; advances the energy audit by one step."""
         p, sc, audit = self.problem, self.scene, self.audit
         body = p.rigid_body()
         e = self._energies()
@@ -377,24 +399,7 @@ class Simulation:
                                 + audit.viscous + audit.friction + audit.settle),
             "newton_iterations": iterations, "dt": dt, "retries": retries,
         }
-        self.rows.append(row)
-        self._check_validity(row["alpha"])
-        self._adapt_settle_damping(sc.reference_centre[1] - body.centre[1])
-        t0 = _time.perf_counter()
-        if self.output is not None:
-            self.output.write_row(row)
-            self.output.write_patch(self.t, p.patch_rows(body.centre[0]))
-            if self.probes is not None:
-                self.output.write_probes(self.t, self.probes.evaluate(p.u_n, p.v_n))
-            self._steps_since_output += 1
-            if self._steps_since_output >= sc.output.every or dt == 0.0:
-                self.write_fields()
-        self.time_output += _time.perf_counter() - t0
-        if self.progress and self.t >= self._next_progress:
-            self._next_progress = self.t + 0.02 * max(self.end_time, 1e-12)
-            print(f"  t = {self.t:8.4f} s  {self.phase:6s}  dt = {dt:.2e}  newton = {iterations:2d}"
-                  f"  v = {row['v1']:+.4f} m/s  slip = {slip:+.3e} m/s  F_T/F_N = "
-                  f"{row['friction_ratio']:+.3f}", flush=True)
+        return row
 
     def write_fields(self) -> None:
         """Write u, v and the contact pressure at the current time (once per time value)."""
@@ -402,9 +407,10 @@ class Simulation:
             return
         self._last_field_time = self.t
         self._steps_since_output = 0
-        self.problem.update_pressure()
-        self.output.write_fields(self.t, (self.problem.u_n, self.problem.v_n,
-                                          self.problem.pressure))
+        with profiling.timer("output"):
+            self.problem.update_pressure()
+            self.output.write_fields(self.t, (self.problem.u_n, self.problem.v_n,
+                                              self.problem.pressure))
 
     # -- the run ------------------------------------------------------------------------------
     def set_rigid_velocity(self, velocity: tuple[float, float], omega: float) -> None:
@@ -550,9 +556,10 @@ class Simulation:
         steps = max(st["steps"], 1)
         drive = [r for r in self.rows if r["phase"] == "drive"]
         last = self.rows[-1] if self.rows else {}
-        total = _time.perf_counter() - self.t_start
-        assembly = self.solver.timers["assembly"]
-        solve = self.solver.timers["solve"] - assembly
+        profile = self.profile.report(st["steps"])
+        seconds = {name: entry["seconds"] for name, entry in profile.items()}
+        assembly = seconds["residual assembly"] + seconds["jacobian assembly"]
+        solver = assembly + seconds["factorisation"] + seconds["solve"]
         return {
             "status": self.status,
             "message": self.message,
@@ -579,17 +586,19 @@ class Simulation:
                 "failed_solves": st["failed_solves"],
                 "snes_reasons": {str(k): v for k, v in sorted(self.solver.reasons.items())},
             },
+            # the sections of the profile (s, largest rank) and the solver's cost per step
             "timings": {
-                "mesh": self.problem.time_mesh,
-                "jit_and_setup": self.problem.time_jit,
+                "mesh": seconds["mesh"],
+                "jit_and_setup": seconds["jit"],
                 "assembly": assembly,
-                "solve": solve,
-                "output": self.time_output,
-                "factorisation": self.solver.timers.get("factorisation", 0.0),
-                "total": total,
-                "per_step": (assembly + solve) / steps,
-                "wall_per_step": total / steps,
+                "factorisation": seconds["factorisation"],
+                "solve": seconds["solve"],
+                "output": seconds["output"],
+                "total": seconds["total"],
+                "per_step": solver / steps,
+                "wall_per_step": seconds["total"] / steps,
             },
+            "profile": profile,
             "final": {
                 "t": last.get("t"), "speed": last.get("v1"), "omega": last.get("omega"),
                 "slip_velocity": last.get("slip_velocity"),

@@ -14,7 +14,7 @@ import dataclasses
 
 from petsc4py import PETSc
 
-from fenics_rolling import compat
+from fenics_rolling import compat, profiling
 
 PREFIX = "rolling_"
 
@@ -40,7 +40,7 @@ class NewtonSolver:
         # into u for assembly and must not overwrite the iterate.
         self.x = compat.petsc_vector(u).copy()
         self.A = compat.create_matrix(jacobian_form)
-        self.timers = {"assembly": 0.0, "solve": 0.0}
+        self.factorisations = 0
         self.reasons: dict[int, int] = {}   # SNES converged/diverged reason -> count
         opts = PETSc.Options()
         # The same for every scene: written into the options database where not set there.
@@ -73,27 +73,33 @@ class NewtonSolver:
         target.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
 
     def _residual(self, snes, x, b) -> None:
-        t = PETSc.Log.getTime()
-        self._set_state(x)
-        compat.assemble_vector_into(b, self.residual_form)
-        self.timers["assembly"] += PETSc.Log.getTime() - t
+        with profiling.timer("residual assembly"):
+            self._set_state(x)
+            compat.assemble_vector_into(b, self.residual_form)
 
     def _jacobian(self, snes, x, A, P) -> None:
-        t = PETSc.Log.getTime()
-        self._set_state(x)
-        compat.assemble_matrix_into(A, self.jacobian_form)
-        self.timers["assembly"] += PETSc.Log.getTime() - t
+        with profiling.timer("jacobian assembly"):
+            self._set_state(x)
+            compat.assemble_matrix_into(A, self.jacobian_form)
+        # Factorise here, so that the profile tells the factorisation from the solves; the
+        # KSP's own set-up then finds the operator unchanged and keeps the factor.
+        with profiling.timer("factorisation"):
+            ksp = snes.getKSP()
+            ksp.setOperators(A, P)
+            ksp.setUp()
+        self.factorisations += 1
 
     def solve(self) -> SolveResult:
-        """Solve from the current content of ``u`` (the predictor); ``u`` holds the result."""
-        t = PETSc.Log.getTime()
+        """Solve from the current content of ``u`` (the predictor); ``u`` holds the result.
+
+        The profile's "solve" section is the SNES time less the assemblies and factorisations
+        it called (``Simulation`` books the difference).
+        """
         compat.petsc_vector(self.u).copy(self.x)
         self.snes.solve(None, self.x)
         self._set_state(self.x)
         reason = self.snes.getConvergedReason()
         self.reasons[reason] = self.reasons.get(reason, 0) + 1
-        elapsed = PETSc.Log.getTime() - t
-        self.timers["solve"] += elapsed
         norm = self.snes.getFunctionNorm()
         return SolveResult(reason > 0 and norm == norm, self.snes.getIterationNumber(), reason,
                            norm)

@@ -61,6 +61,25 @@ def assert_readable(folder, status):
     return rows, meta
 
 
+def assert_profile(meta, stdout):
+    """The run printed its profile, and run.json's sections are disjoint and complete."""
+    assert "profile of" in stdout and "residual assembly" in stdout
+    profile = meta["profile"]
+    timed = sum(v["seconds"] for k, v in profile.items() if k not in ("python", "total"))
+    # serially the sections are disjoint parts of the run's wall time: nested or double-booked
+    # timers would add up to more than the total
+    assert 0.0 < timed <= profile["total"]["seconds"] * (1 + 1e-9)
+    assert profile["python"]["seconds"] == pytest.approx(profile["total"]["seconds"] - timed)
+    steps = meta["newton"]["steps"]
+    # every step (and every retry) assembles at least one residual and one Jacobian
+    assert profile["residual assembly"]["calls"] >= steps
+    assert profile["jacobian assembly"]["calls"] >= meta["newton"]["iterations"]
+    assert profile["factorisation"]["calls"] >= meta["factorisations"] >= 1
+    assert meta["timings"]["per_step"] * steps == pytest.approx(sum(
+        profile[k]["seconds"] for k in ("residual assembly", "jacobian assembly",
+                                        "factorisation", "solve")))
+
+
 @pytest.mark.parametrize("text, key", [
     ("[wheel]\nradius = 0.3\n", "wheel.radius"),
     ("[wheel]\nhub_radius = 0.4\n", "wheel.hub_radius"),
@@ -124,8 +143,9 @@ def test_run_writes_outputs_and_refuses_to_overwrite(tmp_path):
     assert first.returncode == 0, first.stderr
     rows, meta = assert_readable(out, "completed")
     assert {r["phase"] for r in rows} == {"settle", "drive"}
-    for key in ("versions", "dofs", "newton", "timings", "scene", "processes"):
+    for key in ("versions", "dofs", "newton", "timings", "profile", "scene", "processes"):
         assert key in meta
+    assert_profile(meta, first.stdout)
     stamp = (out / "timeseries.csv").stat().st_mtime_ns
     second = cli("run", "--out", str(out), "--quiet", *sets(TINY))
     assert second.returncode == 2 and "--force" in second.stderr
@@ -143,6 +163,7 @@ def test_diverged_run_exits_3_and_leaves_readable_files(tmp_path):
     assert "diverged" in result.stderr and "Traceback" not in result.stderr
     _, meta = assert_readable(out, "diverged")
     assert "did not converge" in meta["message"]
+    assert_profile(meta, result.stdout)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
