@@ -40,7 +40,7 @@ from petsc4py import PETSc
 from fenics_rolling import compat, profiling
 from fenics_rolling.problem import RollingProblem
 from fenics_rolling.scene import Scene
-from fenics_rolling.solver import SolveResult
+from fenics_rolling.solver import NewtonSolver, SolveResult
 
 
 def create_problem(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD) -> RollingProblem:
@@ -254,28 +254,101 @@ class LinearisedProblem(RollingProblem):
 class StoredTangentProblem(LinearisedProblem):
     """The nonlinear model (its residual, Eq. (5) with the full F, and its diagnostics), solved
     by ``CondensedNewton``: the corotational linear tangent, factorised once per step size,
-    with the exact contact block.
+    with the exact contact block; a step it cannot solve goes to exact Newton
+    (``FallbackSolver``).
 
     The residual, the tolerance and hence the solution are the nonlinear kind's; only the
-    iteration differs. The tangent misses the difference between SVK at finite strain and the
-    corotated Hooke tangent, O(strain), so convergence is linear with about that factor. On
-    the default scene that costs 4.3 iterations per step instead of Newton's 3.3, at a sixth
-    of the cost per iteration (benchmarks/README.md).
+    iteration differs. The tangent misses the geometric stiffness of the prestress near the
+    patch and the difference between SVK at finite strain and the corotated Hooke tangent, so
+    convergence is linear with a factor of about 0.1. On the default scene that costs 4.3
+    iterations per step instead of Newton's 3.3, at a sixth of the cost per iteration
+    (benchmarks/README.md).
     """
 
     def __init__(self, scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
         super().__init__(scene, comm)
         self.corotational = True            # the tangent's frame follows the rigid rotation
+        self._jacobian_form = None
 
     def _build_residual(self) -> None:
         LinearisedProblem._build_residual(self)     # boundary forms, contact block, K
-        self.residual_form = compat.create_form(self._residual())   # no Jacobian needed
+        self._R = self._residual()
+        self.residual_form = compat.create_form(self._R)
+
+    @property
+    def jacobian_form(self):
+        """The exact Jacobian of the residual, compiled when the fallback first needs it."""
+        if self._jacobian_form is None:
+            with profiling.timer("jit"):
+                self._jacobian_form = compat.create_form(
+                    ufl.derivative(self._R, self.u, ufl.TrialFunction(self.V)))
+        return self._jacobian_form
+
+    def make_solver(self, atol: float):
+        sc = self.scene.solver
+        condensed = CondensedNewton(self, atol=atol, max_iterations=sc.max_iterations)
+        return FallbackSolver(self, condensed, lambda: NewtonSolver(
+            self.comm, self.residual_form, self.jacobian_form, self.u, snes_type="newtontr",
+            max_iterations=sc.max_iterations, atol=atol))
 
     def assemble_residual(self, b: PETSc.Vec) -> None:
         RollingProblem.assemble_residual(self, b)
 
     def scalar(self, name: str) -> float:
         return RollingProblem.scalar(self, name)
+
+
+class FallbackSolver:
+    """The condensed Newton first; a step it does not solve is solved again from the same
+    predictor by exact Newton (PETSc SNES ``newtontr``, Jacobian assembled and factorised every
+    iteration) before the time loop halves the step.
+
+    The condensed iteration converges linearly and can stall where the stored tangent is far
+    from the true one (large strain, a stiff bedding, a patch changing fast); Newton converges
+    there at its own, higher, cost. ``fallbacks`` counts the steps Newton solved or tried.
+    """
+
+    def __init__(self, problem: RollingProblem, primary: "CondensedNewton", make_backup):
+        self.problem = problem
+        self.primary = primary
+        self._make_backup = make_backup
+        self.backup: NewtonSolver | None = None
+        self.fallbacks = 0
+        self.b = primary.b
+
+    @property
+    def type(self) -> str:
+        return self.primary.type
+
+    @property
+    def factorisations(self) -> int:
+        return self.primary.factorisations + (self.backup.factorisations if self.backup else 0)
+
+    @property
+    def reasons(self) -> dict[int, int]:
+        reasons = dict(self.primary.reasons)
+        for reason, count in (self.backup.reasons if self.backup else {}).items():
+            reasons[reason] = reasons.get(reason, 0) + count
+        return reasons
+
+    def solve(self) -> SolveResult:
+        u = self.problem.u.x.array
+        predictor = u.copy()
+        first = self.primary.solve()
+        if first.converged:
+            return first
+        self.fallbacks += 1
+        u[:] = predictor
+        if self.backup is None:
+            self.backup = self._make_backup()
+        second = self.backup.solve()
+        return SolveResult(second.converged, first.iterations + second.iterations,
+                           second.reason, second.residual)
+
+    def destroy(self) -> None:
+        self.primary.destroy()
+        if self.backup is not None:
+            self.backup.destroy()
 
 
 def tread_dofs(problem: LinearisedProblem, comm: MPI.Comm) -> np.ndarray:

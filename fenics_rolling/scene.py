@@ -498,11 +498,13 @@ class Solver:
     """Nonlinear solver settings.
 
     Attributes:
-        snes_type: The nonlinear kind's solver: the PETSc SNES types ``"newtontr"`` or
-            ``"newtonls"`` (Newton, Jacobian assembled and factorised every iteration), or
-            ``"condensed"``: the linear kinds' condensed Newton on the nonlinear residual (its
-            tangent is the stored corotational linear one plus the exact contact block; see
-            ``linearised.CondensedNewton``). The linear kinds always use the condensed one.
+        snes_type: The nonlinear kind's solver: ``"condensed"`` (the default), the linear
+            kinds' condensed Newton on the nonlinear residual (its tangent is the stored
+            corotational linear one plus the exact contact block; see
+            ``linearised.CondensedNewton``), with exact Newton (``newtontr``) for a step it
+            does not solve (``linearised.FallbackSolver``); or the PETSc SNES types
+            ``"newtontr"`` or ``"newtonls"`` (Newton, Jacobian assembled and factorised every
+            iteration). The linear kinds always use the condensed one.
         max_iterations: Maximum Newton iterations per step (-), >= 1.
         force_tolerance: Residual tolerance relative to the total weight (-), > 0.
         max_retries: Time-step halvings per step before giving up (-), >= 0.

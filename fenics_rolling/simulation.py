@@ -576,6 +576,7 @@ class Simulation:
             "spurious_rotation_stiffness": self.spurious_stiffness,
             "matrix_assemblies": self.problem.matrix_assemblies,
             "factorisations": getattr(self.solver, "factorisations", None),
+            "newton_fallbacks": getattr(self.solver, "fallbacks", None),
             "snes_type": self.solver.type,
             "newton": {
                 "steps": st["steps"],

@@ -304,18 +304,28 @@ def test_condensed_solver_reproduces_newton_on_the_nonlinear_kind():
     """solver.snes_type = "condensed" solves the nonlinear kind's own residual with the stored
     corotational tangent: the same solution as SNES Newton, to the solver tolerance (here
     1e-9 of the weight on the residual, so the series agree to ~1e-7 of their scale over
-    settle and a stick/slip drive; asserted 1e-5), in fewer factorisations (one per step size)."""
+    settle and a stick/slip drive; asserted 1e-5), in fewer factorisations (one per step size).
+    A step the condensed iteration does not solve is solved by Newton (the fallback), to the
+    same solution."""
     scene = ["time.settle_time=0.1", "loads.ramp_time=0.04", "time.drive_time=0.1",
              "solver.force_tolerance=1e-9"]
     runs = {}
-    for solver in ("newtontr", "condensed"):
-        runs[solver] = simulation("model.kind=nonlinear", f"solver.snes_type={solver}", *scene)
-        runs[solver].run()
-    newton, condensed = runs["newtontr"], runs["condensed"]
+    for solver in ("newtontr", "condensed", "fallback"):
+        sim = simulation("model.kind=nonlinear",
+                         f"solver.snes_type={'newtontr' if solver == 'newtontr' else 'condensed'}",
+                         *scene)
+        if solver == "fallback":    # two condensed iterations never reach 1e-9: Newton takes over
+            sim.solver.primary.max_iterations = 2
+        sim.run()
+        runs[solver] = sim
+    newton, condensed, fallback = runs["newtontr"], runs["condensed"], runs["fallback"]
     assert condensed.solver.type == "condensed-newton" and condensed.solver.factorisations == 1
-    assert len(newton.rows) == len(condensed.rows)
-    for name in ("z1", "z2", "v1", "omega", "slip_velocity", "tangential_force",
-                 "normal_force", "strain_energy", "energy_residual"):
-        a = np.array([r[name] for r in newton.rows])
-        b = np.array([r[name] for r in condensed.rows])
-        assert np.max(np.abs(a - b)) <= 1e-5 * np.max(np.abs(a)), name
+    assert condensed.solver.fallbacks == 0
+    assert fallback.solver.fallbacks >= 0.9 * fallback.stats["steps"]
+    for other in (condensed, fallback):
+        assert len(newton.rows) == len(other.rows)
+        for name in ("z1", "z2", "v1", "omega", "slip_velocity", "tangential_force",
+                     "normal_force", "strain_energy", "energy_residual"):
+            a = np.array([r[name] for r in newton.rows])
+            b = np.array([r[name] for r in other.rows])
+            assert np.max(np.abs(a - b)) <= 1e-5 * np.max(np.abs(a)), name

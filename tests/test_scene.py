@@ -41,7 +41,7 @@ def test_default_scene_loads() -> None:
     assert scene.model.kind == "nonlinear"
     assert scene.output.probes == ((0.0, 0.0), (0.0, 0.02), (0.3, 0.3))
     assert scene.output.fields is True
-    assert scene.solver.snes_type == "newtontr"
+    assert scene.solver.snes_type == "condensed"
     assert scene.reference_centre == (0.0, 0.3)
 
 
