@@ -351,6 +351,48 @@ class FallbackSolver:
             self.backup.destroy()
 
 
+class AndersonMixing:
+    """Anderson acceleration (type II, window ``depth``) of the condensed Newton iteration.
+
+    The iteration is the fixed point of g(x) = x - T(x)^-1 r(x), with the correction f = -y =
+    g(x) - x. From the last iterates x_i and corrections f_i, with the differences dX, dF of
+    successive ones, the next iterate is
+        x+ = x_k + f_k - (dX + dF) gamma,  gamma = argmin |f_k - dF gamma|_2,
+    which on a linear problem is GMRES with T as the preconditioner, over the corrections
+    seen: the part of the tangent's error that the stored factor misses (the geometric
+    stiffness of the prestress near the patch, the frame's rotation with u) is learnt from the
+    corrections themselves, at the cost of a few dot products.
+    """
+
+    def __init__(self, depth: int):
+        self.depth = depth
+        self.xs: list[np.ndarray] = []
+        self.fs: list[np.ndarray] = []
+
+    def push(self, x: np.ndarray, y: np.ndarray) -> None:
+        """Add the iterate x and its correction -y (owned entries)."""
+        self.xs.append(x.copy())
+        self.fs.append(-y)
+        del self.xs[:-(self.depth + 1)], self.fs[:-(self.depth + 1)]
+
+    def restart(self) -> None:
+        """Keep only the newest iterate."""
+        del self.xs[:-1], self.fs[:-1]
+
+    def candidate(self, comm: MPI.Comm) -> np.ndarray | None:
+        """The accelerated iterate (owned entries), or None while there is no history."""
+        if self.depth < 1 or len(self.xs) < 2:
+            return None
+        dX = np.diff(np.array(self.xs), axis=0).T
+        dF = np.diff(np.array(self.fs), axis=0).T
+        f = self.fs[-1]
+        gram = comm.allreduce(dF.T @ dF, op=MPI.SUM)
+        rhs = comm.allreduce(dF.T @ f, op=MPI.SUM)
+        gram[np.diag_indices_from(gram)] += 1e-14 * np.trace(gram)
+        gamma = np.linalg.lstsq(gram, rhs, rcond=None)[0]
+        return self.xs[-1] + f - (dX + dF) @ gamma
+
+
 def tread_dofs(problem: LinearisedProblem, comm: MPI.Comm) -> np.ndarray:
     """Global dof numbers (x and y of each node, sorted) of every node on the tread, from the
     tread nodes of every rank (ghosts included: a node owned by one rank may lie on tread
@@ -423,8 +465,13 @@ class BulkFactor:
         self.ksp.solve(self._b_seq, self._x_seq)
         x.array[:] = self._x_seq.array_r[self.range[0]:self.range[1]]
 
-    def compliance(self, dofs: np.ndarray, columns: np.ndarray) -> np.ndarray:
-        """Columns ``columns`` of G = P A^-1 P^T for the global dofs ``dofs``, on every rank."""
+    def compliance(self, dofs: np.ndarray, columns: np.ndarray,
+                   owned: np.ndarray | None = None) -> np.ndarray:
+        """Columns ``columns`` of G = P A^-1 P^T for the global dofs ``dofs``, on every rank.
+
+        If ``owned`` (an array of the tread dofs by this rank's rows) is given, the same columns
+        of A^-1 P^T, owned rows only, are stored in its rows as well.
+        """
         n, m = len(dofs), len(columns)
         factor = self.ksp.getPC().getFactorMatrix()
         sequential = self.backend == "redundant" or self.comm.size == 1
@@ -443,7 +490,11 @@ class BulkFactor:
             B.assemble()
             X = B.duplicate()
             factor.matSolve(B, X)
-            rows[:, start:start + len(block)] = X.getDenseArray()[dofs[mine] - rstart]
+            values = X.getDenseArray()
+            rows[:, start:start + len(block)] = values[dofs[mine] - rstart]
+            if owned is not None:
+                lo = self.range[0] - rstart
+                owned[block] = values[lo:lo + self.range[1] - self.range[0]].T
             B.destroy()
             X.destroy()
         if sequential:
@@ -467,9 +518,11 @@ class CondensedNewton:
     the few tread dofs in contact. A is factorised once per (dt, integrator) and its tread
     compliance G = P A^-1 P^T (P: all tread dofs) filled in column by column as tread nodes
     first come into contact (``_complete``); each iteration then solves T dx = r exactly
-    (Woodbury) with two solves with the stored factor and one small dense system:
-        r_b = D^T r,  y = A^-1 r_b,  (I + Kc_b G_cc) l = Kc_b y_c,  dx = D A^-1 (r_b - P_c^T l),
-    Kc_b = D^T Kc D on the contact dofs c. The contact (the stiff part: sticking friction is
+    (Woodbury) with one solve with the stored factor and one small dense system:
+        r_b = D^T r,  y = A^-1 r_b,  (I + Kc_b G_cc) l = Kc_b y_c,  dx = D (y - Z_c l),
+    Kc_b = D^T Kc D on the contact dofs c, Z = A^-1 P^T the tread's columns of A^-1, kept
+    with G (a second solve, dx = D A^-1 (r_b - P_c^T l), where they would take more than
+    ``MAX_COLUMN_BYTES``). The contact (the stiff part: sticking friction is
     ~1e3 times stiffer than the wheel) converges quadratically; what is left out of T (the
     rotation's dependence on u, the follower moment's load stiffness; the settle damping, see
     ``LinearisedProblem.tangent_coefficients``) is of the order of the strain, so the rate is
@@ -482,6 +535,13 @@ class CondensedNewton:
     #: round-off only.
     SAME_STEP = 1e-6
     MAX_BACKTRACKS = 6
+    #: The tread's columns of A^-1 (owned rows) are kept when they take at most this many bytes
+    #: on a rank (8 bytes x owned dofs x tread dofs: 63 MB on the default 2D wheel serially);
+    #: they save the second solve of each iteration.
+    MAX_COLUMN_BYTES = 256 * 2**20
+    #: Corrections kept for the Anderson acceleration (PETSc option -rolling_anderson_depth; 0
+    #: turns it off).
+    ANDERSON_DEPTH = 3
 
     def __init__(self, problem: LinearisedProblem, *, atol: float, max_iterations: int,
                  rtol: float = 1e-10):
@@ -495,13 +555,17 @@ class CondensedNewton:
         self.Kc = compat.create_matrix(problem.contact_jacobian_form)
         self._factors: list[dict] = []
         self.tread = tread_dofs(problem, self.comm)
-        self._on_tread = np.zeros(problem.num_dofs, dtype=bool)
-        self._on_tread[self.tread] = True
+        local, glob, _, X = problem.tread_nodes()
+        owned = local < problem.V.dofmap.index_map.size_local
+        self._tread_local, self._tread_owned = local[owned], glob[owned]
+        self._tread_y = X[owned, 1]
+        self._near = 2.0 * problem.scene.mesh.tread_size
         options = PETSc.Options()
         self.backend = options.getString("rolling_bulk_factor", "redundant")
         self.reasons: dict[int, int] = {}
         self.factorisations = 0
         self.monitor = options.hasName("rolling_snes_monitor")
+        self.anderson_depth = options.getInt("rolling_anderson_depth", self.ANDERSON_DEPTH)
 
     @property
     def type(self) -> str:
@@ -524,8 +588,11 @@ class CondensedNewton:
         A.axpy(a_mass, p.mass_matrix, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
         factor = BulkFactor(A, self.comm, self.backend)
         n = len(self.tread)
+        owned = A.getOwnershipRange()[1] - A.getOwnershipRange()[0]
+        keep = self.comm.allreduce(8 * owned * n, op=MPI.MAX) <= self.MAX_COLUMN_BYTES
         entry = {"a_mass": a_mass, "a_stiff": a_stiff, "factor": factor, "A": A,
-                 "G": np.empty((n, n)), "known": np.zeros(n, dtype=bool)}
+                 "G": np.empty((n, n)), "known": np.zeros(n, dtype=bool),
+                 "Z": np.empty((n, owned)) if keep else None}     # Z^T, rows contiguous
         self._factors.insert(0, entry)
         for old in self._factors[self.CACHE:]:
             self._release(old)
@@ -541,21 +608,28 @@ class CondensedNewton:
 
     # -- the contact block ----------------------------------------------------------------------
     def _contact_block(self):
-        """Kc on the tread dofs in contact, gathered on every rank: (positions in G, dense)."""
+        """Kc on the tread dofs in contact, gathered on every rank: (global dofs, dense).
+
+        Only the rows of the owned tread nodes near the support line are read: a facet in
+        contact has a quadrature point below the line, so its nodes lie less than a facet
+        length above it (``_near``: two tread element sizes).
+        """
         compat.assemble_matrix_into(self.Kc, self.problem.contact_jacobian_form)
-        indptr, cols, vals = self.Kc.getValuesCSR()
-        rstart = self.Kc.getOwnershipRange()[0]
-        rows = np.repeat(np.arange(len(indptr) - 1) + rstart, np.diff(indptr))
-        keep = vals != 0.0
-        triplets = (rows[keep], cols[keep], vals[keep])
-        rows, cols, vals = (np.concatenate(x) for x in zip(*self.comm.allgather(triplets)))
-        on_tread = self._on_tread[rows] & self._on_tread[cols]
-        rows, cols, vals = rows[on_tread], cols[on_tread], vals[on_tread]
-        nodes = np.unique(np.concatenate((rows // 2, cols // 2)))
-        active = np.column_stack((2 * nodes, 2 * nodes + 1)).ravel()
-        dense = np.zeros((len(active), len(active)))
-        np.add.at(dense, (np.searchsorted(active, rows), np.searchsorted(active, cols)), vals)
-        return active, dense
+        y = self._tread_y + self.problem.u.x.array.reshape(-1, 2)[self._tread_local, 1]
+        level = float(self.problem.params.level.value)
+        mine = np.sort(self._tread_owned[y < level + self._near])
+        nodes = np.unique(np.concatenate(self.comm.allgather(mine)))
+        dofs = np.column_stack((2 * nodes, 2 * nodes + 1)).ravel().astype(PETSc.IntType)
+        rows = np.column_stack((2 * mine, 2 * mine + 1)).ravel().astype(PETSc.IntType)
+        block = (self.Kc.getValues(rows, dofs).reshape(len(rows), len(dofs)) if len(rows)
+                 else np.zeros((0, len(dofs))))
+        dense = np.zeros((len(dofs), len(dofs)))
+        for where, values in self.comm.allgather((rows, block)):
+            dense[np.searchsorted(dofs, where)] = values
+        # the nodes with an entry: the patch
+        used = (np.abs(dense) > 0.0).reshape(len(nodes), 2, len(nodes), 2).any(axis=(1, 3))
+        keep = np.repeat(used.any(axis=1) | used.any(axis=0), 2)
+        return dofs[keep], dense[np.ix_(keep, keep)]
 
     def _gather(self, vec: PETSc.Vec, dofs: np.ndarray) -> np.ndarray:
         """Values of a distributed vector at global dofs, on every rank."""
@@ -576,7 +650,8 @@ class CondensedNewton:
         if len(missing) == 0:
             return
         with profiling.timer("factorisation"):
-            entry["G"][:, missing] = entry["factor"].compliance(self.tread, missing)
+            entry["G"][:, missing] = entry["factor"].compliance(self.tread, missing,
+                                                                entry["Z"])
         entry["known"][missing] = True
 
     def _step(self, entry: dict, D: np.ndarray) -> None:
@@ -595,10 +670,13 @@ class CondensedNewton:
             self._complete(entry, pos)
             y_c = self._gather(self._y, active)
             lam = np.linalg.solve(np.eye(len(active)) + Kc_b @ G[np.ix_(pos, pos)], Kc_b @ y_c)
-            rstart, rend = self._rb.getOwnershipRange()
-            mine = (active >= rstart) & (active < rend)
-            self._rb.array[active[mine] - rstart] -= lam[mine]
-            factor.solve(self._rb, self._y)
+            if entry["Z"] is not None:      # A^-1 (r_b - P_c^T l) = y - (A^-1 P_c^T) l
+                self._y.array[:] -= lam @ entry["Z"][pos]
+            else:
+                rstart, rend = self._rb.getOwnershipRange()
+                mine = (active >= rstart) & (active < rend)
+                self._rb.array[active[mine] - rstart] -= lam[mine]
+                factor.solve(self._rb, self._y)
         self._rotate(self._y, D)
 
     def _residual(self) -> float:
@@ -619,6 +697,7 @@ class CondensedNewton:
         entry = self._factor()
         norm = norm0 = self._residual()
         iterations, converged = 0, False
+        mixing = AndersonMixing(self.anderson_depth)
         while True:
             if self.monitor and self.comm.rank == 0:
                 print(f"    {iterations:2d} condensed Newton residual norm {norm:.6e}")
@@ -630,7 +709,16 @@ class CondensedNewton:
             self._step(entry, p.frame_rotation())
             u.copy(self._u_start)
             step, decreased = 1.0, False
-            for _ in range(self.MAX_BACKTRACKS + 1):
+            mixing.push(u.array, self._y.array)
+            candidate = mixing.candidate(self.comm)
+            if candidate is not None:
+                u.array[:] = candidate
+                u.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+                trial = self._residual()
+                decreased = trial < (1.0 - 1e-4) * norm
+                if not decreased:       # the history misleads: a plain step from here
+                    mixing.restart()
+            for _ in range(0 if decreased else self.MAX_BACKTRACKS + 1):
                 self._u_start.copy(u)
                 u.axpy(-step, self._y)
                 u.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)

@@ -41,15 +41,17 @@ def timer(section: str) -> common.Timer:
     return common.Timer(PREFIX + section)
 
 
+def _total(section: str) -> tuple[int, float]:
+    """(calls, wall seconds) of one section in this process so far."""
+    try:
+        count, wall, _, _ = common.timing(PREFIX + section)
+    except RuntimeError:        # never started in this process
+        count, wall = 0, 0.0
+    return int(count), float(wall)
+
+
 def _totals() -> dict[str, tuple[int, float]]:
-    totals = {}
-    for section in SECTIONS:
-        try:
-            count, wall, _, _ = common.timing(PREFIX + section)
-        except RuntimeError:        # never started in this process
-            count, wall = 0, 0.0
-        totals[section] = (int(count), float(wall))
-    return totals
+    return {section: _total(section) for section in SECTIONS}
 
 
 class Profile:
@@ -64,7 +66,7 @@ class Profile:
 
     def seconds(self, section: str) -> float:
         """This rank's time in one section since the profile started."""
-        return _totals()[section][1] - self._base[section][1] + self._booked[section]
+        return _total(section)[1] - self._base[section][1] + self._booked[section]
 
     @contextlib.contextmanager
     def remainder(self, section: str = "solve", inner: tuple[str, ...] = SOLVER_SECTIONS):
