@@ -517,8 +517,13 @@ class Simulation:
         if speed != 0.0:
             height = p.rigid_body().centre[1] - self.scene.bedding.level
             self.set_rigid_velocity((speed, 0.0), speed / height)
-            self.consistent_acceleration()
             self.audit.last.update(self._powers(self._omega(), p.kinetic_energy()))
+        # The settle damping's force has just gone (and a push changed v): the stored
+        # acceleration no longer fits the equation of motion. Generalised-alpha carries it into
+        # the next steps, which costs the drive its second order (observed 1.5 instead of 2 for
+        # the slip); the consistent acceleration restores it.
+        if self.rows[-1]["dt"] > 0.0 or speed != 0.0:
+            self.consistent_acceleration()
 
     def drive(self, t_end: float | None = None) -> None:
         """Drive phase up to ``t_end`` (default: the scene's end)."""
