@@ -47,7 +47,8 @@ class SceneParameters:
     regularisation_velocity: fem.Constant
     stick_velocity: fem.Constant
     line_mass: fem.Constant
-    hub_radius: fem.Constant
+    hub_length: fem.Constant
+    hub_area: fem.Constant
     centre: fem.Constant
     mass_centre: fem.Constant
 
@@ -58,7 +59,8 @@ class SceneParameters:
         values = (mat.lame_lambda, mat.lame_mu, mat.density, mat.retardation_time,
                   scene.bedding.modulus, scene.bedding.level, fr.coefficient,
                   fr.regularisation_velocity, contact.stick_velocity(fr.regularisation_velocity),
-                  scene.loads.axle_mass / (2.0 * math.pi * hub), hub)
+                  scene.loads.axle_mass / (2.0 * math.pi * hub), 2.0 * math.pi * hub,
+                  math.pi * hub**2)
         return cls(*(_constant(msh, v) for v in values),
                    fem.Constant(msh, np.asarray(centre, dtype=np.float64)),
                    fem.Constant(msh, np.zeros(2)))
@@ -199,22 +201,30 @@ def delta_W_contact(traction, phi, ds_tread):
     return -ufl.inner(traction, phi) * ds_tread
 
 
-def hub_traction(X, u, centre, hub_radius, loads: AxleLoads):
+def hub_traction(N, u, hub_length, hub_area, loads: AxleLoads):
     """Traction of the axle on the hub boundary per reference length (N/m^2).
 
-    F_G and F_Z are spread uniformly over the hub circle, 2 pi r_h long, so they sum exactly to
-    (F_Z, -F_G). The moment is a follower traction along the current hub tangent,
-    t_M = -M / (2 pi r_h^2) F T, with T the counter-clockwise unit tangent of the reference circle:
-    its resultant is exactly zero (the closed integral of dx vanishes) and its moment about any
-    point is -M A / (pi r_h^2) with A the current hub area, i.e. -M while the hub keeps its area
-    (clockwise, so that a positive M drives the wheel forward in +x).
+    F_G and F_Z are spread uniformly over the hub boundary of the mesh, of reference length
+    L = ``hub_length`` (2 pi r_h on the circle; the polygon's, shorter, on a degree-1 mesh), so
+    they sum exactly to (F_Z, -F_G). The moment is a follower traction along the current hub
+    tangent, t_M = -M / (2 A_h) F T, with T = (N_y, -N_x) the counter-clockwise unit tangent of
+    the reference boundary (N its outward normal, pointing into the hub) and A_h =
+    ``hub_area`` the area it encloses: F T dS = dx along the boundary, so the resultant is
+    exactly zero (a closed integral of dx) and the moment about any point is
+    -M/(2 A_h) \oint x x dx = -M A / A_h, A the current hub area: -M while the hub keeps its
+    area (clockwise, so that a positive M drives the wheel forward in +x).
     """
-    T = ufl.as_vector((-(X[1] - centre[1]), X[0] - centre[0])) / hub_radius
+    T = ufl.as_vector((N[1], -N[0]))
     F = kinematics.deformation_gradient(u)
-    length = 2.0 * math.pi * hub_radius
-    dead = ufl.as_vector((loads.axle_force, -loads.axle_load)) / length
-    follower = -loads.moment / (length * hub_radius) * (F * T)
+    dead = ufl.as_vector((loads.axle_force, -loads.axle_load)) / hub_length
+    follower = -loads.moment / (2.0 * hub_area) * (F * T)
     return dead + follower
+
+
+def hub_geometry(X, N, centre, ds_hub):
+    """UFL forms of the hub boundary's reference length and of the area it encloses,
+    1/2 oint (X - c) x T dS = -1/2 int (X - c) . N dS (N points into the hub)."""
+    return 1.0 * ds_hub, -0.5 * ufl.dot(X - centre, N) * ds_hub
 
 
 def delta_W_ext(traction, phi, ds_hub):

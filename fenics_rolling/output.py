@@ -87,9 +87,10 @@ class ProbeSet:
     """Material points, given by reference coordinates, evaluated on the rank that owns them.
 
     A probe on the curved boundary (the tread's lowest point, say) may miss every cell: point
-    location tests the convex hull of a quadratic cell's nodes, which lies inside the arc. Such
-    a probe is moved towards the wheel centre by 1e-7, then 1e-5, then 1e-3 of the outer radius
-    (at most 0.3 mm on the default wheel), far below an element size.
+    location tests the convex hull of a quadratic cell's nodes, which lies inside the arc, and a
+    degree-1 mesh's tread is a polygon inside the circle, by up to h^2 / (8 R) between its
+    nodes. Such a probe is moved towards the wheel centre by 1e-7, then 1e-5, 1e-3 and 1e-2 of
+    the outer radius (at most 3 mm on the default wheel, the sagitta of a 0.1 m facet).
     """
 
     def __init__(self, msh, points, centre=(0.0, 0.0), radius=1.0):
@@ -99,7 +100,7 @@ class ProbeSet:
             self.points[:, :2] = np.asarray(points, dtype=float)
         owner, cells = self._locate(msh)
         original = self.points.copy()
-        for nudge in (1e-7, 1e-5, 1e-3):
+        for nudge in (1e-7, 1e-5, 1e-3, 1e-2):
             lost = owner >= self.comm.size
             if not np.any(lost):
                 break

@@ -67,6 +67,7 @@ class RollingProblem:
                                               scene.solver.contact_quadrature_degree)
         self.matrix_assemblies = 0
         self._tread = None
+        self._measure_hub()
         with profiling.timer("jit") as clock:    # JIT (or cache load) + one-off assembly
             self._build_residual()
             self._build_diagnostics()
@@ -82,6 +83,18 @@ class RollingProblem:
     def area(self) -> float:
         """Area of the discrete wheel (m^2)."""
         return self._mass / float(self.params.density.value)
+
+    def _measure_hub(self) -> None:
+        """The discrete hub's length and area into the Constants the axle loads use, so that
+        F_G, F_Z, M and the axle mass sum exactly on any mesh (degree 1 cuts the circle short)."""
+        c = self.params
+        length, area = (compat.assemble_scalar(compat.create_form(f), self.comm) for f in
+                        forms.hub_geometry(ufl.SpatialCoordinate(self.msh),
+                                           ufl.FacetNormal(self.msh), c.centre,
+                                           self.measures.ds_hub))
+        c.hub_length.value = length
+        c.hub_area.value = area
+        c.line_mass.value = self.scene.loads.axle_mass / length
 
     # -- residual and Jacobian ----------------------------------------------------------------
     def _time_levels(self):
@@ -101,7 +114,8 @@ class RollingProblem:
         X = ufl.SpatialCoordinate(self.msh)
         traction = forms.contact_traction(X, u_f, v_f, c.level, c.modulus, c.friction_coefficient,
                                           c.regularisation_velocity, self.scene.friction.law)
-        hub = forms.hub_traction(X, u_f, c.centre, c.hub_radius, self.loads)
+        hub = forms.hub_traction(ufl.FacetNormal(self.msh), u_f, c.hub_length, c.hub_area,
+                                 self.loads)
         return (forms.delta_W_contact(traction, phi, m.ds_tread),
                 forms.delta_W_ext(hub, phi, m.ds_hub))
 
@@ -148,7 +162,8 @@ class RollingProblem:
         E = kinematics.green_strain(u)
         E_rate = kinematics.green_strain_rate(u, v)
         S_v = materials.kelvin_voigt_stress(E_rate, lmbda, mu, c.retardation_time)
-        hub_t = forms.hub_traction(X, u, c.centre, c.hub_radius, self.loads_now)
+        hub_t = forms.hub_traction(ufl.FacetNormal(self.msh), u, c.hub_length, c.hub_area,
+                                   self.loads_now)
         stick = c.stick_velocity
         scalars = {
             "strain_energy": materials.svk_energy_density(E, lmbda, mu) * m.dx,

@@ -53,14 +53,18 @@ class Case:
     @property
     def settle_end(self) -> float:
         """Time at which the drive phase began (nan if the run never reached it)."""
-        phase = self.series.get("phase", np.array([]))
-        drive = np.flatnonzero(phase == "drive")
-        return float(self.series["t"][drive[0] - 1]) if len(drive) else math.nan
+        if "phase" not in self.series:
+            return math.nan
+        drive = np.flatnonzero(self.series["phase"] == "drive")
+        if not len(drive):
+            return math.nan
+        return float(self.series["t"][max(drive[0] - 1, 0)])
 
     def drive(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(tau, values) of one column over the drive phase, tau = t - start of the drive."""
-        phase = self.series.get("phase", np.array([]))
-        keep = phase == "drive"
+        if "phase" not in self.series:
+            return np.zeros(0), np.zeros(0)
+        keep = self.series["phase"] == "drive"
         return self.series["t"][keep] - self.settle_end, self.series[name][keep]
 
     def timing(self, key: str) -> float:
