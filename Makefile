@@ -15,7 +15,7 @@ export OMPI_MCA_rmaps_base_oversubscribe := 1
 MPIRUN := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 mpirun -n 2
 DEMO_OUT ?= results/demo
 
-.PHONY: setup demo test test-serial test-mpi benchmark clean
+.PHONY: setup demo test test-serial test-mpi benchmark study clean
 
 setup: $(VENV)/.installed
 
@@ -52,8 +52,14 @@ test-serial: setup
 	$(PY) -m pytest -q tests
 
 benchmark: setup
+	$(PY) benchmarks/bench_targets.py
 	$(PY) benchmarks/bench_default.py
 	$(PY) benchmarks/bench_linear_vs_nonlinear.py
+
+# The speed-accuracy study (a few minutes each; drop --quick for the night-long full mode).
+study: setup
+	$(PY) demos/benchmark_work_precision.py --quick --force
+	$(PY) demos/stability_map.py --quick --force
 
 clean:
 	rm -rf $(VENV) results *.egg-info
