@@ -192,15 +192,19 @@ class LinearisedProblem(RollingProblem):
     def tangent_coefficients(self) -> tuple[float, float]:
         """(a_M, a_K) of the bulk tangent a_M M + a_K K at the integrator's current values.
 
-        The settle damping is left out: it changes every settle step ("auto") and would add
-        c gamma dt (1 - alpha_f) / (1 - alpha_m) ~ 0.1 of a_M, so the settle converges linearly
-        at about that rate instead of refactorising each step.
+        a_M holds the inertia and the settle damping c (mass-proportional):
+        (1 - alpha_m) / (beta dt^2) + c (1 - alpha_f) gamma / (beta dt). The damping's share
+        grows with dt (0.2 at 2e-3 s, 0.8 at 8e-3 s on the default wheel); left out, the settle
+        converged at that rate. "auto" changes c every settle step; the condensed solver reuses
+        a factor within ``CondensedNewton.TANGENT_TOLERANCE`` of the coefficients.
         """
         it = self.integrator
         dt, beta, gamma = (float(x.value) for x in (it.dt, it.beta, it.gamma))
         alpha_m, alpha_f = float(it.alpha_m.value), float(it.alpha_f.value)
         tau = float(self.params.retardation_time.value)
-        a_mass = float(it.inertia.value) * (1.0 - alpha_m) / (beta * dt * dt)
+        damping = float(it.settle_damping.value)
+        a_mass = (float(it.inertia.value) * (1.0 - alpha_m) / (beta * dt * dt)
+                  + damping * (1.0 - alpha_f) * gamma / (beta * dt))
         return a_mass, (1.0 - alpha_f) * (1.0 + gamma * tau / (beta * dt))
 
     def frame_rotation(self) -> np.ndarray:
@@ -524,16 +528,17 @@ class CondensedNewton:
     with G (a second solve, dx = D A^-1 (r_b - P_c^T l), where they would take more than
     ``MAX_COLUMN_BYTES``). The contact (the stiff part: sticking friction is
     ~1e3 times stiffer than the wheel) converges quadratically; what is left out of T (the
-    rotation's dependence on u, the follower moment's load stiffness; the settle damping, see
-    ``LinearisedProblem.tangent_coefficients``) is of the order of the strain, so the rate is
+    rotation's dependence on u, the follower moment's load stiffness) is of the order of the
+    strain, so the rate is
     linear with a small factor. Each correction is backtracked until the residual norm falls.
     A is factorised once per time step size (a few are cached for the adaptive steps).
     """
 
     CACHE = 4
-    #: Step sizes this close (relative) share a factorisation: the end of a phase cuts dt by
-    #: round-off only.
-    SAME_STEP = 1e-6
+    #: A factor is reused while its tangent coefficients are this close (relative) to the
+    #: step's: the end of a phase cuts dt by round-off, and the settle damping ("auto") drifts
+    #: from step to step. The mismatch adds about as much to the contraction per iteration.
+    TANGENT_TOLERANCE = 0.02
     MAX_BACKTRACKS = 6
     #: The tread's columns of A^-1 (owned rows) are kept when they take at most this many bytes
     #: on a rank (8 bytes x owned dofs x tread dofs: 63 MB on the default 2D wheel serially);
@@ -578,8 +583,8 @@ class CondensedNewton:
             raise ValueError("the condensed Newton solves dynamic steps only: with no inertia "
                              "the bulk matrix has the rigid-body modes in its null space")
         for entry in self._factors:
-            if (math.isclose(entry["a_mass"], a_mass, rel_tol=self.SAME_STEP)
-                    and math.isclose(entry["a_stiff"], a_stiff, rel_tol=self.SAME_STEP)):
+            if (math.isclose(entry["a_mass"], a_mass, rel_tol=self.TANGENT_TOLERANCE)
+                    and math.isclose(entry["a_stiff"], a_stiff, rel_tol=self.TANGENT_TOLERANCE)):
                 return entry
         clock = profiling.timer("factorisation")
         p = self.problem

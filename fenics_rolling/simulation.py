@@ -52,8 +52,11 @@ SETTLE_ENERGY_TOLERANCE = 1e-6
 #: The settle phase lasts at most this many times time.settle_time.
 SETTLE_EXTENSION = 4.0
 #: The "linear" kind warns when its spurious moment exceeds this fraction of the axle's moment
-#: (``Simulation._set_validity_angle``), an error as large as the uncertainty of Coulomb's kappa.
-LINEAR_MOMENT_TOLERANCE = 0.05
+#: (``Simulation._set_validity_angle``). The stability study (demos/stability_map.py) measured
+#: its speed error, against linear-corotational, passing 5 % at 0.4 times the angle of a 5 %
+#: moment, at M = 1450 and 500 N m/m alike: the net moment that turns the wheel, M - F_T R, is
+#: a small part of M. 2 % puts the warning where the speed is 5 % off.
+LINEAR_MOMENT_TOLERANCE = 0.02
 
 
 class RunDiverged(RuntimeError):
@@ -509,6 +512,12 @@ class Simulation:
                                 f"(F_N/W - 1 = {self.settle_imbalance:.2e}); increase "
                                 f"time.settle_time")
                 logger.warning(self.message)
+        # The settle damping's force -c M v ends here: the acceleration jumps by +c v (exactly,
+        # the damping being mass-proportional). Left stale, generalised-alpha carries the jump
+        # into the drive and drops to order 1.5 there; recomputing the whole acceleration from
+        # the equation of motion instead would also pick up the step-to-step flip of the
+        # sticking tread points' velocities, which at large dt blows the energy up.
+        p.a_n.x.array[:] += float(p.integrator.settle_damping.value) * p.v_n.x.array
         p.integrator.settle_damping.value = 0.0
         self.phase = "drive"
         self._set_validity_angle()
@@ -517,13 +526,8 @@ class Simulation:
         if speed != 0.0:
             height = p.rigid_body().centre[1] - self.scene.bedding.level
             self.set_rigid_velocity((speed, 0.0), speed / height)
-            self.audit.last.update(self._powers(self._omega(), p.kinetic_energy()))
-        # The settle damping's force has just gone (and a push changed v): the stored
-        # acceleration no longer fits the equation of motion. Generalised-alpha carries it into
-        # the next steps, which costs the drive its second order (observed 1.5 instead of 2 for
-        # the slip); the consistent acceleration restores it.
-        if self.rows[-1]["dt"] > 0.0 or speed != 0.0:
             self.consistent_acceleration()
+            self.audit.last.update(self._powers(self._omega(), p.kinetic_energy()))
 
     def drive(self, t_end: float | None = None) -> None:
         """Drive phase up to ``t_end`` (default: the scene's end)."""

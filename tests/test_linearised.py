@@ -170,8 +170,9 @@ def test_corotational_follows_nonlinear_over_a_revolution_and_linear_departs():
 @pytest.mark.parametrize("kind", ("linear", "linear-corotational"))
 def test_bulk_matrices_are_assembled_once(kind, monkeypatch):
     """Over a run (settle and drive, two step sizes), the bulk matrices are assembled once,
-    when the problem is built, and factorised once per step size: every matrix assembly during
-    the run is of the contact Jacobian (a tread-only form)."""
+    when the problem is built, and factorised once per step size in the drive (in the settle,
+    also whenever the "auto" settle damping has drifted by 2 % of the tangent): every matrix
+    assembly during the run is of the contact Jacobian (a tread-only form)."""
     sim = simulation(f"model.kind={kind}", "time.settle_time=0.1", "time.drive_time=0.02")
     assert sim.problem.matrix_assemblies == 4   # K; M of the body, with the axle; cross form
     assembled = []
@@ -179,10 +180,13 @@ def test_bulk_matrices_are_assembled_once(kind, monkeypatch):
     monkeypatch.setattr(compat, "assemble_matrix_into",
                         lambda A, form: (assembled.append(form), original(A, form)))
     sim.settle()
-    assert sim.solver.factorisations == 1
+    settle = sim.solver.factorisations
+    assert 1 <= settle <= 10               # measured 5 over the 50 settle steps
     sim.dt = 0.5 * sim.scene.time.dt       # as a retry would
     sim.drive()
-    assert sim.solver.factorisations == 2
+    step_sizes = {round(r["dt"], 12) for r in sim.rows if r["phase"] == "drive"}
+    assert len(step_sizes) == 2            # dt/2, then dt again after the easy steps
+    assert sim.solver.factorisations == settle + len(step_sizes)
     assert sim.stats["steps"] > 60
     assert len(assembled) >= sim.stats["newton_iterations"] > 0
     assert all(form is sim.problem.contact_jacobian_form for form in assembled)
@@ -304,7 +308,8 @@ def test_condensed_solver_reproduces_newton_on_the_nonlinear_kind():
     """solver.snes_type = "condensed" solves the nonlinear kind's own residual with the stored
     corotational tangent: the same solution as SNES Newton, to the solver tolerance (here
     1e-9 of the weight on the residual, so the series agree to ~1e-7 of their scale over
-    settle and a stick/slip drive; asserted 1e-5), in fewer factorisations (one per step size).
+    settle and a stick/slip drive; asserted 1e-5), in few factorisations (one per step size and
+    settle damping level, not one per iteration).
     A step the condensed iteration does not solve is solved by Newton (the fallback), to the
     same solution."""
     scene = ["time.settle_time=0.1", "loads.ramp_time=0.04", "time.drive_time=0.1",
@@ -319,7 +324,8 @@ def test_condensed_solver_reproduces_newton_on_the_nonlinear_kind():
         sim.run()
         runs[solver] = sim
     newton, condensed, fallback = runs["newtontr"], runs["condensed"], runs["fallback"]
-    assert condensed.solver.type == "condensed-newton" and condensed.solver.factorisations == 1
+    assert condensed.solver.type == "condensed-newton"
+    assert 2 <= condensed.solver.factorisations <= 10   # settle (damping drifts), drive
     assert condensed.solver.fallbacks == 0
     assert fallback.solver.fallbacks >= 0.9 * fallback.stats["steps"]
     for other in (condensed, fallback):
