@@ -629,23 +629,23 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-# ## What the quick run shows (2026-12-13, 0.2 s drive)
+# ## What the quick run shows (2026-12-13, 0.2 s drive, 2 ranks, 1.6 min; README "Performance
+# and accuracy")
 #
 # - **Time.** Generalised-alpha at the base mesh: err_slip 0.69, 0.20, 0.079, 0.049 for dt = 8,
-#   4, 2, 1 ms. At dt >= 4e-3 s F_T drops for a step or two to 20-50 % of its plateau where the
-#   patch passes from slip to stick (err_ft 0.085 at 4e-3 s, 0.0026 at 2e-3 s); Newmark at 4e-3 s
-#   has no such drops (0.0074). Below 2e-3 s the s̄ series flattens on the mesh's error.
+#   4, 2, 1 ms; Richardson's order (no reference) 1.90. At dt >= 4e-3 s F_T drops for a step or
+#   two to 20-50 % of its plateau where the patch passes from slip to stick (err_ft 0.085 at
+#   4e-3 s, 0.0026 at 2e-3 s); Newmark at 4e-3 s has no such drops (0.0074). Below 2e-3 s the
+#   s̄ series against the reference flattens on the mesh's error.
 # - **Space.** s̄ converges irregularly in h: the contact patch (half-width about 2.8 cm) holds
 #   only a few tread elements at these sizes, and which node enters it when matters. Degree 1
-#   is an order of magnitude worse than degree 2 at equal dofs (err_slip 0.43-1.1).
+#   is an order of magnitude worse than degree 2 at equal cost (err_slip 0.33-0.93).
 # - **Kinds.** The corotational kind's s̄ error stays at 0.14-0.18 whatever dt: it is its
-#   constitutive error, not a discretisation error (p < 0 in time). The linear kind does not
-#   roll (err_z1 0.37).
+#   constitutive error, not a discretisation error. The linear kind does not roll (err_z1 0.37).
 # - **Pareto front.** For s̄, F_T and μ̄: degree 2, nonlinear, generalised-alpha, dt = 2e-3 or
-#   1e-3 s, from the coarse meshes up to (0.024, 0.012). For z̄₁, Newmark and the corotational
-#   kind on (0.036, 0.018), by a cancellation of errors rather than merit: their z̄₁ error does
-#   not fall with dt (Newmark 1.1e-3, 4e-4, 1.1e-3 at 4, 2, 1 ms), while generalised-alpha on
-#   that mesh sits on the mesh's own error (4.2e-3 at 1 ms; 6.5e-4 on (0.024, 0.012)).
+#   1e-3 s, from the coarse meshes up to (0.024, 0.012), with Newmark on the F_T and μ̄ fronts at
+#   2-4e-3 s. For z̄₁, Newmark and the corotational kind on (0.036, 0.018), by a cancellation of
+#   errors rather than merit: their z̄₁ error does not fall with dt.
 
 if __name__ == "__main__":
     sys.exit(main())

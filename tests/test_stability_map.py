@@ -6,9 +6,8 @@ in the friction map, the nonlinear kind with generalised-alpha at the default nu
 the default step dt = 2e-3 s, which must converge with a closed energy audit, and at
 dt = 1.6e-2 s with the adaptive halving off. There the end-of-step velocities of the stiff
 modes (the sticking tread points) alternate from step to step, F_T jumps from step to step and
-the energy audit does not close (measured: a residual of 22 times the run's energy scale, 0.68
-before the package re-initialised the acceleration at the drive's start, against 0.004 at
-2e-3 s), so it must not be classified converged. The whole module takes ~10-20 s.
+the energy audit does not close (measured: a residual of 0.68 of the run's energy scale
+against 0.004 at 2e-3 s), so it must not be classified converged. The whole module takes ~10-20 s.
 """
 
 import csv
