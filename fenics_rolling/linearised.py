@@ -390,8 +390,8 @@ class AndersonMixing:
         dX = np.diff(np.array(self.xs), axis=0).T
         dF = np.diff(np.array(self.fs), axis=0).T
         f = self.fs[-1]
-        gram = comm.allreduce(dF.T @ dF, op=MPI.SUM)
-        rhs = comm.allreduce(dF.T @ f, op=MPI.SUM)
+        both = comm.allreduce(dF.T @ np.column_stack((dF, f)), op=MPI.SUM)
+        gram, rhs = both[:, :-1], both[:, -1]
         gram[np.diag_indices_from(gram)] += 1e-14 * np.trace(gram)
         gamma = np.linalg.lstsq(gram, rhs, rcond=None)[0]
         return self.xs[-1] + f - (dX + dF) @ gamma
@@ -668,9 +668,8 @@ class CondensedNewton:
             active, Kc = self._contact_block()
         factor.solve(self._rb, self._y)
         if len(active):
-            n = len(active) // 2
-            blocks = Kc.reshape(n, 2, n, 2)               # D^T (2x2 node block) D
-            Kc_b = np.einsum("ji,ajbk,kl->aibl", D, blocks, D).reshape(2 * n, 2 * n)
+            turn = np.kron(np.eye(len(active) // 2), D)   # D on every node
+            Kc_b = turn.T @ Kc @ turn                      # D^T (2x2 node block) D
             pos = np.searchsorted(self.tread, active)
             self._complete(entry, pos)
             y_c = self._gather(self._y, active)
