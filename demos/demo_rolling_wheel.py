@@ -23,7 +23,7 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from fenics_rolling import output
+from fenics_rolling import output, profiling
 from fenics_rolling.scene import load_scene
 from fenics_rolling.simulation import Simulation
 
@@ -83,6 +83,8 @@ summary = sim.summary()
 PETSc.Sys.Print(f"{summary['dofs']} dofs on {comm.size} rank(s): "
                 f"{1e3 * summary['timings']['per_step']:.1f} ms per step, "
                 f"{summary['newton']['mean_iterations_per_step']:.2f} Newton iterations per step")
+# Where the time went (the same profile ``fenics-rolling run`` prints and stores in run.json):
+PETSc.Sys.Print(profiling.format_profile(summary["profile"], summary["newton"]["steps"]))
 # -
 
 # +
