@@ -11,7 +11,8 @@ from petsc4py import PETSc
 
 from conftest import COARSE, column, simulation
 from fenics_rolling import compat
-from fenics_rolling.linearised import (create_problem, rotation, spurious_rotation_energy)
+from fenics_rolling.linearised import (AndersonMixing, create_problem, rotation,
+                                       spurious_rotation_energy)
 from fenics_rolling.scene import MODEL_KINDS, load_scene
 
 ANGLES = (0.1, 0.5, 1.0, 2.0, math.pi)
@@ -335,3 +336,31 @@ def test_condensed_solver_reproduces_newton_on_the_nonlinear_kind():
             a = np.array([r[name] for r in newton.rows])
             b = np.array([r[name] for r in other.rows])
             assert np.max(np.abs(a - b)) <= 1e-5 * np.max(np.abs(a)), name
+
+
+def test_anderson_mixing_is_gmres_on_a_linear_problem():
+    """On A x = b with a stored "tangent" T that misses part of A (as the condensed solver's
+    misses the geometric stiffness), the plain iteration x += T^-1 (b - A x) contracts by the
+    spectral radius of I - T^-1 A (0.65 here). Anderson over the last m corrections is GMRES
+    over them: with the error of T of rank 2 and m = 3 it solves the system in 4 corrections
+    (measured 1e-13; asserted 1e-8), where the plain iteration is still at 1e-2."""
+    rng = np.random.default_rng(0)
+    n = 40
+    T = np.diag(rng.uniform(1.0, 2.0, n))
+    U = rng.normal(size=(n, 2))
+    A = T + U @ np.diag([0.5, 0.8]) @ U.T / n        # T misses a rank-2 part
+    x_exact = rng.normal(size=n)
+    b = A @ x_exact
+    mixing = AndersonMixing(3)
+    x = np.zeros(n)
+    plain = np.zeros(n)
+    for _ in range(4):
+        y = -np.linalg.solve(T, b - A @ x)            # the solver's y: x_next = x - y
+        mixing.push(x, y)
+        candidate = mixing.candidate(MPI.COMM_SELF)
+        x = x - y if candidate is None else candidate
+        plain = plain + np.linalg.solve(T, b - A @ plain)
+    error = np.linalg.norm(x - x_exact) / np.linalg.norm(x_exact)
+    plain_error = np.linalg.norm(plain - x_exact) / np.linalg.norm(x_exact)
+    assert error < 1e-8 < plain_error
+    assert AndersonMixing(0).candidate(MPI.COMM_SELF) is None
