@@ -9,6 +9,7 @@ the first simulation pays the JIT compile.
 from __future__ import annotations
 
 import math
+import os
 import pathlib
 
 import numpy as np
@@ -19,6 +20,11 @@ from fenics_rolling.scene import load_scene
 from fenics_rolling.simulation import Simulation
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+#: The environment of a test's subprocesses (the CLI, demos, study scripts, mpirun as root).
+SUBPROCESS_ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+                      OMPI_MCA_rmaps_base_oversubscribe="1", OMP_NUM_THREADS="1",
+                      PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 
 #: Common overrides: coarse mesh, no probes, no field output.
 COARSE = ["mesh.size=0.02", "mesh.tread_size=0.02", "output.probes=[]", "output.fields=false"]

@@ -3,7 +3,6 @@ serial = mpirun -n 2. These tests start the CLI as subprocesses (serial pytest o
 
 import csv
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -15,7 +14,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from conftest import COARSE, ROOT
+from conftest import COARSE, ROOT, SUBPROCESS_ENV
 from fenics_rolling.scene import MODEL_KINDS
 
 pytestmark = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own processes")
@@ -23,9 +22,7 @@ pytestmark = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own 
 CLI = [sys.executable, "-m", "fenics_rolling"]
 TINY = COARSE + ["time.settle_time=0.08", "loads.ramp_time=0.04", "time.drive_time=0.02",
                  "output.every=2", "output.fields=true", "output.probes=[[0.0, 0.0]]"]
-ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           OMPI_MCA_rmaps_base_oversubscribe="1", OMP_NUM_THREADS="1",
-           PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+ENV = SUBPROCESS_ENV
 
 
 def sets(overrides):

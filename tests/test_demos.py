@@ -1,6 +1,5 @@
 """Every demo runs, serially and under mpirun -n 2 (shortened by the CI variable)."""
 
-import os
 import pathlib
 import subprocess
 import sys
@@ -8,12 +7,10 @@ import sys
 import pytest
 from mpi4py import MPI
 
-from conftest import ROOT
+from conftest import ROOT, SUBPROCESS_ENV
 
 DEMOS = sorted((ROOT / "demos").glob("demo_*.py"))
-ENV = dict(os.environ, CI="1", OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           OMPI_MCA_rmaps_base_oversubscribe="1", OMP_NUM_THREADS="1",
-           PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+ENV = dict(SUBPROCESS_ENV, CI="1")
 
 pytestmark = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own processes")
 

@@ -13,19 +13,16 @@ against 0.004 at 2e-3 s), so it must not be classified converged. The whole modu
 import csv
 import importlib.util
 import json
-import os
 import subprocess
 import sys
 
 import pytest
 from mpi4py import MPI
 
-from conftest import ROOT
+from conftest import ROOT, SUBPROCESS_ENV
 
 SCRIPT = ROOT / "demos" / "stability_map.py"
-ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           OMPI_MCA_rmaps_base_oversubscribe="1", OMP_NUM_THREADS="1",
-           PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+ENV = SUBPROCESS_ENV
 
 pytestmark = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own processes")
 

@@ -8,7 +8,6 @@ outputs.
 
 import csv
 import math
-import os
 import pathlib
 import subprocess
 import sys
@@ -16,12 +15,10 @@ import sys
 import pytest
 from mpi4py import MPI
 
-from conftest import ROOT
+from conftest import ROOT, SUBPROCESS_ENV
 
 SCRIPT = ROOT / "demos" / "benchmark_work_precision.py"
-ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           OMPI_MCA_rmaps_base_oversubscribe="1", OMP_NUM_THREADS="1",
-           PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+ENV = SUBPROCESS_ENV
 #: The columns the script documents for work_precision.csv.
 COLUMNS = ["role", "name", "kind", "integrator", "degree", "mesh_size", "tread_size", "dt",
            "dofs", "status", "returncode", "solver", "steps", "wall_total", "process_wall",
