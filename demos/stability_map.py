@@ -316,9 +316,9 @@ def run_all(specs: list, mode: Mode, root: pathlib.Path, *, ranks: int, jobs: in
 #   step, so a blow-up in the middle of the run that later decays is caught too.
 #
 # A completed run is an "energy blow-up" when either measure exceeds the energy threshold
-# (default 10 %, `--energy-threshold`) or a value is not finite. Measured in the quick map: the
-# default scene at the default step 2e-3 s has 0.4 %, every converged case stays below 4.5 %,
-# and the blow-ups range from 16 % to 10^5 %, so the threshold is far from both. All blow-ups
+# (default 10 %, `--energy-threshold`) or a value is not finite. Measured in the quick map
+# (2026-12-13): 0.1-0.4 % at the default step 2e-3 s, up to 4 % at 5.7e-3 s, 9.9 % for the
+# stiff tyre (E = 100 MPa) at 1.6e-2 s, just inside, and the blow-ups from 59 % up. All blow-ups
 # there were generalised-alpha at the largest step: the end-of-step velocities of the stiff
 # modes (sticking tread points, a stiff tyre) alternate from step to step, the audit's
 # trapezoidal sums of the alternating viscous and friction powers run away, and F_T jumps from
