@@ -13,10 +13,12 @@ from mpi4py import MPI
 
 from fenics_rolling import compat
 
-#: Physical tag of the wheel's surface (2D) and of its two boundary curves.
+#: Physical tag of the wheel's surface (2D) or volume (3D), and of its boundary: the hub and the
+#: tread (curves in 2D, cylindrical surfaces in 3D) and, in 3D, the two flat sides.
 WHEEL = 1
 HUB = 1
 TREAD = 2
+SIDES = 3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,6 +85,72 @@ def add_wheel_2d(model, centre, outer_radius, hub_radius, size, order, tread_siz
     gmsh.option.setNumber("Mesh.Algorithm", 6)
     model.mesh.generate(2)
     model.mesh.setOrder(order)
+
+
+def add_wheel_3d(model, centre, outer_radius, hub_radius, width, size, order, tread_size=None):
+    """Add the 3D tyre with its physical groups to a gmsh model and mesh it (tetrahedra).
+
+    The tyre is the 2D annulus of ``add_wheel_2d`` in the x-y plane extruded along the axle, z,
+    from -width/2 to width/2: the wheel rolls along x on a support plane y = level, and z is
+    the lateral direction. Groups: volume ``WHEEL``; surfaces ``HUB`` (the inner cylinder,
+    which carries the axle loads), ``TREAD`` (the outer cylinder, in contact) and ``SIDES``
+    (the two flat faces, free). Args as ``add_wheel_2d``, with ``width`` (m) the tyre's width.
+    """
+    cx, cy = centre
+    model.add("wheel3d")
+    outer = model.occ.addCylinder(cx, cy, -0.5 * width, 0.0, 0.0, width, outer_radius)
+    inner = model.occ.addCylinder(cx, cy, -0.5 * width, 0.0, 0.0, width, hub_radius)
+    tyre, _ = model.occ.cut([(3, outer)], [(3, inner)])
+    model.occ.synchronize()
+    volume = tyre[0][1]
+    groups = {HUB: [], TREAD: [], SIDES: []}
+    for dim, tag in model.getBoundary([(3, volume)], oriented=False):
+        x0, y0, z0, x1, y1, z1 = model.getBoundingBox(dim, tag)
+        if z1 - z0 < 1e-3 * width:          # gmsh pads bounding boxes by ~1e-7
+            groups[SIDES].append(tag)
+        else:
+            radius = 0.25 * ((x1 - x0) + (y1 - y0))
+            groups[HUB if abs(radius - hub_radius) < abs(radius - outer_radius)
+                   else TREAD].append(tag)
+    model.addPhysicalGroup(3, [volume], WHEEL)
+    model.setPhysicalName(3, WHEEL, "wheel")
+    for tag, name in ((HUB, "hub"), (TREAD, "tread"), (SIDES, "sides")):
+        model.addPhysicalGroup(2, groups[tag], tag)
+        model.setPhysicalName(2, tag, name)
+    if tread_size is not None and tread_size < size:
+        distance = model.mesh.field.add("Distance")
+        model.mesh.field.setNumbers(distance, "FacesList", groups[TREAD])
+        grade = model.mesh.field.add("Threshold")
+        model.mesh.field.setNumber(grade, "InField", distance)
+        model.mesh.field.setNumber(grade, "LcMin", tread_size)
+        model.mesh.field.setNumber(grade, "LcMax", size)
+        model.mesh.field.setNumber(grade, "DistMin", 0.0)
+        model.mesh.field.setNumber(grade, "DistMax", 0.5 * (outer_radius - hub_radius))
+        model.mesh.field.setAsBackgroundMesh(grade)
+        gmsh.option.setNumber("Mesh.CharacteristicLengthFromPoints", 0)
+        gmsh.option.setNumber("Mesh.CharacteristicLengthExtendFromBoundary", 0)
+        gmsh.option.setNumber("Mesh.CharacteristicLengthMin", tread_size)
+    else:
+        gmsh.option.setNumber("Mesh.CharacteristicLengthMin", size)
+    gmsh.option.setNumber("Mesh.CharacteristicLengthMax", size)
+    model.mesh.generate(3)
+    model.mesh.setOrder(order)
+
+
+def build_wheel_3d(comm: MPI.Comm, centre, outer_radius: float, hub_radius: float,
+                   width: float, size: float, order: int,
+                   tread_size: float | None = None) -> WheelMesh:
+    """Mesh the 3D tyre (``add_wheel_3d``) on rank 0 and distribute it over ``comm``."""
+    if comm.rank == 0:
+        gmsh.initialize()
+        gmsh.option.setNumber("General.Terminal", 0)
+        add_wheel_3d(gmsh.model, centre, outer_radius, hub_radius, width, size, order,
+                     tread_size)
+    msh, _, facet_tags = compat.mesh_from_gmsh(gmsh.model, comm, 0, gdim=3)
+    if comm.rank == 0:
+        gmsh.finalize()
+    return WheelMesh(msh, facet_tags, (float(centre[0]), float(centre[1])),
+                     outer_radius, hub_radius)
 
 
 def build_wheel_2d(comm: MPI.Comm, centre, outer_radius: float, hub_radius: float,
