@@ -264,9 +264,9 @@ class StoredTangentProblem(LinearisedProblem):
     The residual, the tolerance and hence the solution are the nonlinear kind's; only the
     iteration differs. The tangent misses the geometric stiffness of the prestress near the
     patch and the difference between SVK at finite strain and the corotated Hooke tangent, so
-    convergence is linear with a factor of about 0.1. On the default scene that costs 4.3
-    iterations per step instead of Newton's 3.3, at a sixth of the cost per iteration
-    (benchmarks/README.md).
+    convergence is linear with a factor of about 0.1. On the default scene that costs 4.2
+    iterations per step instead of Newton's 3.3, at an eighth of the cost per iteration
+    (README, "Performance and accuracy").
     """
 
     def __init__(self, scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
