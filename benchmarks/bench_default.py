@@ -11,7 +11,6 @@ histogram). Usage::
 import argparse
 import csv
 import json
-import os
 import pathlib
 import subprocess
 import sys
@@ -23,10 +22,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from fenics_rolling import study  # noqa: E402
+
 HERE = pathlib.Path(__file__).resolve().parent
 OUT = HERE / "output"
-ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           OMPI_MCA_rmaps_base_oversubscribe="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+ENV = study.ENV
 
 
 def run(ranks: int, overrides: list[str]) -> dict:

@@ -18,7 +18,6 @@ Usage::
 import argparse
 import csv
 import json
-import os
 import pathlib
 import re
 import subprocess
@@ -30,11 +29,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from fenics_rolling import study  # noqa: E402
+
 HERE = pathlib.Path(__file__).resolve().parent
 OUT = HERE / "output"
 KINDS = ("nonlinear", "linear-corotational", "linear")
-ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           OMPI_MCA_rmaps_base_oversubscribe="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+ENV = study.ENV
 MONITOR = re.compile(r"^\s*(\d+) (?:SNES Function|condensed Newton residual) norm (\S+)")
 
 

@@ -32,6 +32,44 @@ class WheelMesh:
     hub_radius: float
 
 
+def _grade_towards_tread(model, entity_list: str, tread, size, tread_size, distance) -> None:
+    """Element size ``tread_size`` at the tread (curves or surfaces, ``entity_list`` "EdgesList"
+    or "FacesList" of gmsh's Distance field), graded to ``size`` over ``distance``; a uniform
+    ``size`` when ``tread_size`` is None or not smaller."""
+    if tread_size is not None and tread_size < size:
+        field = model.mesh.field.add("Distance")
+        model.mesh.field.setNumbers(field, entity_list, tread)
+        if entity_list == "EdgesList":
+            model.mesh.field.setNumber(field, "NNodesByEdge", 400)
+        grade = model.mesh.field.add("Threshold")
+        model.mesh.field.setNumber(grade, "InField", field)
+        model.mesh.field.setNumber(grade, "LcMin", tread_size)
+        model.mesh.field.setNumber(grade, "LcMax", size)
+        model.mesh.field.setNumber(grade, "DistMin", 0.0)
+        model.mesh.field.setNumber(grade, "DistMax", distance)
+        model.mesh.field.setAsBackgroundMesh(grade)
+        gmsh.option.setNumber("Mesh.CharacteristicLengthFromPoints", 0)
+        gmsh.option.setNumber("Mesh.CharacteristicLengthExtendFromBoundary", 0)
+        gmsh.option.setNumber("Mesh.CharacteristicLengthMin", tread_size)
+    else:
+        gmsh.option.setNumber("Mesh.CharacteristicLengthMin", size)
+    gmsh.option.setNumber("Mesh.CharacteristicLengthMax", size)
+
+
+def _distribute(comm: MPI.Comm, add, gdim: int, centre, outer_radius: float,
+                hub_radius: float) -> WheelMesh:
+    """Build the gmsh model on rank 0 with ``add(gmsh.model)`` and distribute it."""
+    if comm.rank == 0:
+        gmsh.initialize()
+        gmsh.option.setNumber("General.Terminal", 0)
+        add(gmsh.model)
+    msh, _, facet_tags = compat.mesh_from_gmsh(gmsh.model, comm, 0, gdim=gdim)
+    if comm.rank == 0:
+        gmsh.finalize()
+    return WheelMesh(msh, facet_tags, (float(centre[0]), float(centre[1])),
+                     outer_radius, hub_radius)
+
+
 def add_wheel_2d(model, centre, outer_radius, hub_radius, size, order, tread_size=None):
     """Add the annulus with its physical groups to a gmsh model and mesh it.
 
@@ -65,23 +103,8 @@ def add_wheel_2d(model, centre, outer_radius, hub_radius, size, order, tread_siz
     model.addPhysicalGroup(1, tread_curves, TREAD)
     model.setPhysicalName(1, TREAD, "tread")
     gmsh.option.setNumber("General.Terminal", 0)
-    if tread_size is not None and tread_size < size:
-        distance = model.mesh.field.add("Distance")
-        model.mesh.field.setNumbers(distance, "EdgesList", tread_curves)
-        model.mesh.field.setNumber(distance, "NNodesByEdge", 400)
-        grade = model.mesh.field.add("Threshold")
-        model.mesh.field.setNumber(grade, "InField", distance)
-        model.mesh.field.setNumber(grade, "LcMin", tread_size)
-        model.mesh.field.setNumber(grade, "LcMax", size)
-        model.mesh.field.setNumber(grade, "DistMin", 0.0)
-        model.mesh.field.setNumber(grade, "DistMax", 0.5 * (outer_radius - hub_radius))
-        model.mesh.field.setAsBackgroundMesh(grade)
-        gmsh.option.setNumber("Mesh.CharacteristicLengthFromPoints", 0)
-        gmsh.option.setNumber("Mesh.CharacteristicLengthExtendFromBoundary", 0)
-        gmsh.option.setNumber("Mesh.CharacteristicLengthMin", tread_size)
-    else:
-        gmsh.option.setNumber("Mesh.CharacteristicLengthMin", size)
-    gmsh.option.setNumber("Mesh.CharacteristicLengthMax", size)
+    _grade_towards_tread(model, "EdgesList", tread_curves, size, tread_size,
+                         0.5 * (outer_radius - hub_radius))
     gmsh.option.setNumber("Mesh.Algorithm", 6)
     model.mesh.generate(2)
     model.mesh.setOrder(order)
@@ -117,22 +140,8 @@ def add_wheel_3d(model, centre, outer_radius, hub_radius, width, size, order, tr
     for tag, name in ((HUB, "hub"), (TREAD, "tread"), (SIDES, "sides")):
         model.addPhysicalGroup(2, groups[tag], tag)
         model.setPhysicalName(2, tag, name)
-    if tread_size is not None and tread_size < size:
-        distance = model.mesh.field.add("Distance")
-        model.mesh.field.setNumbers(distance, "FacesList", groups[TREAD])
-        grade = model.mesh.field.add("Threshold")
-        model.mesh.field.setNumber(grade, "InField", distance)
-        model.mesh.field.setNumber(grade, "LcMin", tread_size)
-        model.mesh.field.setNumber(grade, "LcMax", size)
-        model.mesh.field.setNumber(grade, "DistMin", 0.0)
-        model.mesh.field.setNumber(grade, "DistMax", 0.5 * (outer_radius - hub_radius))
-        model.mesh.field.setAsBackgroundMesh(grade)
-        gmsh.option.setNumber("Mesh.CharacteristicLengthFromPoints", 0)
-        gmsh.option.setNumber("Mesh.CharacteristicLengthExtendFromBoundary", 0)
-        gmsh.option.setNumber("Mesh.CharacteristicLengthMin", tread_size)
-    else:
-        gmsh.option.setNumber("Mesh.CharacteristicLengthMin", size)
-    gmsh.option.setNumber("Mesh.CharacteristicLengthMax", size)
+    _grade_towards_tread(model, "FacesList", groups[TREAD], size, tread_size,
+                         0.5 * (outer_radius - hub_radius))
     model.mesh.generate(3)
     model.mesh.setOrder(order)
 
@@ -141,27 +150,14 @@ def build_wheel_3d(comm: MPI.Comm, centre, outer_radius: float, hub_radius: floa
                    width: float, size: float, order: int,
                    tread_size: float | None = None) -> WheelMesh:
     """Mesh the 3D tyre (``add_wheel_3d``) on rank 0 and distribute it over ``comm``."""
-    if comm.rank == 0:
-        gmsh.initialize()
-        gmsh.option.setNumber("General.Terminal", 0)
-        add_wheel_3d(gmsh.model, centre, outer_radius, hub_radius, width, size, order,
-                     tread_size)
-    msh, _, facet_tags = compat.mesh_from_gmsh(gmsh.model, comm, 0, gdim=3)
-    if comm.rank == 0:
-        gmsh.finalize()
-    return WheelMesh(msh, facet_tags, (float(centre[0]), float(centre[1])),
-                     outer_radius, hub_radius)
+    return _distribute(comm, lambda model: add_wheel_3d(
+        model, centre, outer_radius, hub_radius, width, size, order, tread_size), 3, centre,
+        outer_radius, hub_radius)
 
 
 def build_wheel_2d(comm: MPI.Comm, centre, outer_radius: float, hub_radius: float,
                    size: float, order: int, tread_size: float | None = None) -> WheelMesh:
     """Mesh the wheel on rank 0 and distribute it over ``comm``."""
-    if comm.rank == 0:
-        gmsh.initialize()
-        gmsh.option.setNumber("General.Terminal", 0)
-        add_wheel_2d(gmsh.model, centre, outer_radius, hub_radius, size, order, tread_size)
-    msh, _, facet_tags = compat.mesh_from_gmsh(gmsh.model, comm, 0, gdim=2)
-    if comm.rank == 0:
-        gmsh.finalize()
-    return WheelMesh(msh, facet_tags, (float(centre[0]), float(centre[1])),
-                     outer_radius, hub_radius)
+    return _distribute(comm, lambda model: add_wheel_2d(
+        model, centre, outer_radius, hub_radius, size, order, tread_size), 2, centre,
+        outer_radius, hub_radius)

@@ -43,11 +43,10 @@ class RollingProblem:
         self.scene = scene
         self.comm = comm
         w = scene.wheel
-        with profiling.timer("mesh") as clock:
+        with profiling.timer("mesh"):
             self.wheel = geometry.build_wheel_2d(comm, scene.reference_centre, w.outer_radius,
                                                  w.hub_radius, scene.mesh.size,
                                                  scene.mesh.degree, scene.mesh.tread_size)
-        self.time_mesh = clock.elapsed()[0]
         msh = self.wheel.msh
         self.msh = msh
         self.V = compat.vector_space(msh, scene.mesh.degree)
@@ -68,10 +67,9 @@ class RollingProblem:
         self.matrix_assemblies = 0
         self._tread = None
         self._measure_hub()
-        with profiling.timer("jit") as clock:    # JIT (or cache load) + one-off assembly
+        with profiling.timer("jit"):    # JIT (or cache load) + one-off assembly
             self._build_residual()
             self._build_diagnostics()
-        self.time_jit = clock.elapsed()[0]
 
     # -- parameters ---------------------------------------------------------------------------
     @property

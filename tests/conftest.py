@@ -16,14 +16,14 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
+from fenics_rolling import study
 from fenics_rolling.scene import load_scene
 from fenics_rolling.simulation import Simulation
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 #: The environment of a test's subprocesses (the CLI, demos, study scripts, mpirun as root).
-SUBPROCESS_ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-                      OMPI_MCA_rmaps_base_oversubscribe="1", OMP_NUM_THREADS="1",
+SUBPROCESS_ENV = dict(study.ENV,
                       PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 
 #: Common overrides: coarse mesh, no probes, no field output.
