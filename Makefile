@@ -55,6 +55,7 @@ benchmark: setup
 	$(PY) benchmarks/bench_targets.py
 	$(PY) benchmarks/bench_default.py
 	$(PY) benchmarks/bench_linear_vs_nonlinear.py
+	$(PY) benchmarks/bench_3d_scaling.py
 
 # The speed-accuracy study (a few minutes each; drop --quick for the night-long full mode).
 study: setup

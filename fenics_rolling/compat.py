@@ -65,10 +65,11 @@ def create_matrix(form: fem.FormMetaClass) -> PETSc.Mat:
     return fem.petsc.create_matrix(form)
 
 
-def assemble_matrix_into(A: PETSc.Mat, form: fem.FormMetaClass) -> None:
-    """Zero ``A`` and assemble a bilinear form into it (no Dirichlet conditions)."""
+def assemble_matrix_into(A: PETSc.Mat, form: fem.FormMetaClass, bcs=()) -> None:
+    """Zero ``A`` and assemble a bilinear form into it; the rows and columns of Dirichlet
+    conditions ``bcs`` (homogeneous here) get a unit diagonal."""
     A.zeroEntries()
-    fem.petsc.assemble_matrix(A, form)
+    fem.petsc.assemble_matrix(A, form, bcs=list(bcs))
     A.assemble()
 
 
@@ -104,6 +105,12 @@ def open_xdmf(comm: MPI.Comm, path: str) -> XDMFFile:
 def locate_dofs(V: fem.FunctionSpace, dim: int, entities: np.ndarray) -> np.ndarray:
     """Local (block) dof numbers, ghosts included, of the closure of mesh entities of ``dim``."""
     return np.asarray(fem.locate_dofs_topological(V, dim, entities), dtype=np.int32)
+
+
+def locate_dofs_sub(V_sub, V_collapsed, dim: int, entities: np.ndarray):
+    """(dofs of the parent space, dofs of the collapsed sub-space) of one component on the
+    closure of mesh entities; the first are unrolled indices into the parent's dof array."""
+    return fem.locate_dofs_topological((V_sub, V_collapsed), dim, entities)
 
 
 def global_dofs(V: fem.FunctionSpace) -> int:

@@ -10,9 +10,11 @@ tread stretch times cos(angle), 1 + O(strain) + O((a/R)^2), inside the discretis
 patch resolved by a few elements.
 
 Because the support is rigid tangentially, the slip velocity of a tread point is its own
-horizontal velocity s = v_x (the support point y has y' = 0). Friction follows Eq. (9):
-p_t = -(2 kappa / pi) p_n arctan(s / nu), which in 2D (scalar s) is the odd, smooth form of
--(2 kappa/pi) s/|s| |p_n| arctan(|s|/nu).
+velocity in the support plane: s = v_x in 2D, s = (v_x, v_z) in 3D (the support point y has
+y' = 0). Friction follows Eq. (9): in 2D (scalar s) p_t = -(2 kappa / pi) p_n arctan(s / nu), the
+odd, smooth form of -(2 kappa/pi) s/|s| |p_n| arctan(|s|/nu); in 3D the vector form
+p_t = -(2 kappa / pi) p_n arctan(|s| / nu) s / |s|, with |s| floored smoothly at
+``SLIP_FLOOR`` nu so that it stays differentiable at s = 0 (``arctan_friction_vector``).
 """
 
 from __future__ import annotations
@@ -24,6 +26,10 @@ import ufl
 #: A tread point counts as sticking while its friction is below this fraction of kappa p_n,
 #: i.e. while |s| < nu tan(STICK_SATURATION pi / 2) = 6.3 nu.
 STICK_SATURATION = 0.9
+#: |s| is evaluated as sqrt(s.s + (SLIP_FLOOR nu)^2) in the vector law: it changes the traction
+#: by a relative (SLIP_FLOOR nu / |s|)^2 / 2 at most (1e-12 at |s| = nu), and keeps its
+#: derivative at s = 0 the 2D law's, 2 kappa p_n / (pi nu).
+SLIP_FLOOR = 1e-6
 
 
 def penetration(y, level):
@@ -49,6 +55,22 @@ def arctan_friction(p_n, slip, coefficient, regularisation_velocity):
     return -(2.0 * coefficient / math.pi) * p_n * ufl.atan(slip / regularisation_velocity)
 
 
+def arctan_friction_vector(p_n, slip, coefficient, regularisation_velocity):
+    """Tangential traction of Eq. (9) with s a vector in the support plane (N/m^2).
+
+    p_t = -(2 kappa / pi) p_n arctan(|s| / nu) s / |s|: opposite to the slip, of magnitude
+    below kappa p_n; for a slip along x it is the 2D law's.
+    """
+    nu = regularisation_velocity
+    speed = ufl.sqrt(ufl.dot(slip, slip) + (SLIP_FLOOR * nu) ** 2)
+    return -(2.0 * coefficient / math.pi) * p_n * ufl.atan(speed / nu) / speed * slip
+
+
+def slip_speed(slip):
+    """|s| of a scalar (2D) or vector (3D) slip."""
+    return ufl.sqrt(ufl.dot(slip, slip)) if len(slip.ufl_shape) else abs(slip)
+
+
 def stick_velocity(regularisation_velocity: float) -> float:
     """Slip speed below which a point counts as sticking (its friction unsaturated)."""
     return regularisation_velocity * math.tan(0.5 * math.pi * STICK_SATURATION)
@@ -61,4 +83,4 @@ def in_contact(y, level):
 
 def sticking(y, level, slip, threshold):
     """1 where the point is in contact and slips slower than ``threshold``, else 0."""
-    return in_contact(y, level) * ufl.conditional(ufl.lt(abs(slip), threshold), 1.0, 0.0)
+    return in_contact(y, level) * ufl.conditional(ufl.lt(slip_speed(slip), threshold), 1.0, 0.0)

@@ -29,6 +29,13 @@ def _constant(msh, value=0.0):
     return fem.Constant(msh, np.float64(value))
 
 
+def padded(point, gdim: int) -> np.ndarray:
+    """A point (x, y) or (x, y, z) as a gdim-vector (z = 0: the wheel's mid-plane)."""
+    out = np.zeros(gdim)
+    out[:len(point)] = point
+    return out
+
+
 @dataclasses.dataclass
 class SceneParameters:
     """The scene's physical parameters as fem.Constants.
@@ -56,14 +63,18 @@ class SceneParameters:
     def create(cls, msh, scene, centre) -> "SceneParameters":
         mat, fr = scene.material, scene.friction
         hub = scene.wheel.hub_radius
+        gdim = msh.geometry.dim
+        width = scene.wheel.width if gdim == 3 else 1.0
+        # (hub_length, hub_area): the hub boundary's measure and what it encloses, in 3D its
+        # area and volume; measured on the mesh by RollingProblem._measure_hub.
         values = (mat.lame_lambda, mat.lame_mu, mat.density, mat.retardation_time,
                   scene.bedding.modulus, scene.bedding.level, fr.coefficient,
                   fr.regularisation_velocity, contact.stick_velocity(fr.regularisation_velocity),
-                  scene.loads.axle_mass / (2.0 * math.pi * hub), 2.0 * math.pi * hub,
-                  math.pi * hub**2)
+                  scene.loads.axle_mass / (2.0 * math.pi * hub * width),
+                  2.0 * math.pi * hub * width, math.pi * hub**2 * width)
         return cls(*(_constant(msh, v) for v in values),
-                   fem.Constant(msh, np.asarray(centre, dtype=np.float64)),
-                   fem.Constant(msh, np.zeros(2)))
+                   fem.Constant(msh, padded(centre, gdim)),
+                   fem.Constant(msh, np.zeros(gdim)))
 
 
 @dataclasses.dataclass
@@ -71,23 +82,27 @@ class AxleLoads:
     """Load levels on the hub at one instant (fem.Constants).
 
     axle_load: F_G (N/m, downwards); axle_force: F_Z (N/m, +x); moment: net axle moment (N m/m,
-    positive drives forward, i.e. clockwise with y up); gravity: current gravity (m/s^2).
+    positive drives forward, i.e. clockwise with y up); gravity: current gravity (m/s^2);
+    lateral_force: along +z (N, 3D only). Totals (N, N m) in 3D.
     """
 
     axle_load: fem.Constant
     axle_force: fem.Constant
     moment: fem.Constant
     gravity: fem.Constant
+    lateral_force: fem.Constant
 
     @classmethod
     def create(cls, msh) -> "AxleLoads":
-        return cls(*(_constant(msh) for _ in range(4)))
+        return cls(*(_constant(msh) for _ in range(5)))
 
-    def set(self, axle_load: float, axle_force: float, moment: float, gravity: float) -> None:
+    def set(self, axle_load: float, axle_force: float, moment: float, gravity: float,
+            lateral_force: float = 0.0) -> None:
         self.axle_load.value = axle_load
         self.axle_force.value = axle_force
         self.moment.value = moment
         self.gravity.value = gravity
+        self.lateral_force.value = lateral_force
 
 
 @dataclasses.dataclass
@@ -163,14 +178,14 @@ def delta_W_settle(rho, v, phi, damping, dx, line_mass=None, ds_hub=None):
     return form
 
 
-def gravity_vector(gravity):
-    """Gravity acceleration (0, -g) (y up)."""
-    return ufl.as_vector((0.0, -gravity))
+def gravity_vector(gravity, gdim: int = 2):
+    """Gravity acceleration (0, -g) or (0, -g, 0) (y up)."""
+    return ufl.as_vector((0.0, -gravity) + (0.0,) * (gdim - 2))
 
 
 def delta_W_grav(rho, gravity, phi, dx, line_mass=None, ds_hub=None):
     r"""Minus the virtual work of gravity, -\int \rho g \cdot \varphi dX (inner force f)."""
-    g = gravity_vector(gravity)
+    g = gravity_vector(gravity, len(phi))
     form = -rho * ufl.inner(g, phi) * dx
     if ds_hub is not None:
         form -= line_mass * ufl.inner(g, phi) * ds_hub
@@ -178,23 +193,35 @@ def delta_W_grav(rho, gravity, phi, dx, line_mass=None, ds_hub=None):
 
 
 def slip_velocity(v):
-    """Slip of a tread point against the rigid support: its horizontal velocity (m/s)."""
-    return v[0]
+    """Slip of a tread point against the rigid support, its velocity in the support plane
+    (m/s): v_x in 2D, the vector (v_x, v_z) in 3D."""
+    return v[0] if len(v) == 2 else ufl.as_vector((v[0], v[2]))
 
 
 def contact_traction(X, u, v, level, modulus, coefficient, regularisation_velocity, law):
-    """Traction of the bedding on the tread per reference length (N/m^2): (p_t, p_n)."""
+    """Traction of the bedding on the tread per reference area (N/m^2 of reference tread):
+    (p_t, p_n) in 2D, (p_tx, p_n, p_tz) in 3D."""
     y = X[1] + u[1]
     p_n = contact.bedding_pressure(y, level, modulus)
-    if law == "none":
-        p_t = 0.0 * p_n
-    else:
-        p_t = contact.arctan_friction(p_n, slip_velocity(v), coefficient, regularisation_velocity)
-    return ufl.as_vector((p_t, p_n))
+    s = slip_velocity(v)
+    if len(v) == 2:
+        p_t = 0.0 * p_n if law == "none" else contact.arctan_friction(
+            p_n, s, coefficient, regularisation_velocity)
+        return ufl.as_vector((p_t, p_n))
+    p_t = 0.0 * s if law == "none" else contact.arctan_friction_vector(
+        p_n, s, coefficient, regularisation_velocity)
+    return ufl.as_vector((p_t[0], p_n, p_t[1]))
+
+
+def friction_power(traction, v):
+    """Power dissipated by friction per reference tread area, -p_t . s (W/m^2), >= 0."""
+    if len(v) == 2:
+        return -traction[0] * v[0]
+    return -(traction[0] * v[0] + traction[2] * v[2])
 
 
 def delta_W_contact(traction, phi, ds_tread):
-    r"""Minus the virtual work of bedding and friction, -\int_{tread} (p_t e_x + p_n e_y)\cdot\varphi.
+    r"""Minus the virtual work of bedding and friction, -\int_{tread} (p_t + p_n e_y)\cdot\varphi.
 
     Eq. (2) regularised by the Winkler penalty and Eq. (9) for the friction.
     """
@@ -213,18 +240,26 @@ def hub_traction(N, u, hub_length, hub_area, loads: AxleLoads):
     exactly zero (a closed integral of dx) and the moment about any point is
     -M/(2 A_h) \oint x x dx = -M A / A_h, A the current hub area: -M while the hub keeps its
     area (clockwise, so that a positive M drives the wheel forward in +x).
+
+    In 3D the hub is a cylinder about z: L is its area, A_h its volume, T = (N_y, -N_x, 0)
+    runs round every cross-section z = const, and the same argument per section gives the
+    moment -M about z and no resultant; the lateral force adds (0, 0, F_L) / L.
     """
-    T = ufl.as_vector((N[1], -N[0]))
+    T = ufl.as_vector((N[1], -N[0]) + (0.0,) * (len(u) - 2))
     F = kinematics.deformation_gradient(u)
-    dead = ufl.as_vector((loads.axle_force, -loads.axle_load)) / hub_length
+    forces = (loads.axle_force, -loads.axle_load) + ((loads.lateral_force,) if len(u) == 3
+                                                      else ())
+    dead = ufl.as_vector(forces) / hub_length
     follower = -loads.moment / (2.0 * hub_area) * (F * T)
     return dead + follower
 
 
 def hub_geometry(X, N, centre, ds_hub):
     """UFL forms of the hub boundary's reference length and of the area it encloses,
-    1/2 oint (X - c) x T dS = -1/2 int (X - c) . N dS (N points into the hub)."""
-    return 1.0 * ds_hub, -0.5 * ufl.dot(X - centre, N) * ds_hub
+    1/2 oint (X - c) x T dS = -1/2 int (X - c) . N dS (N points into the hub); in 3D the hub
+    cylinder's area and volume (the in-plane components of X - c and N: N_z = 0 on it)."""
+    r = X - centre
+    return 1.0 * ds_hub, -0.5 * (r[0] * N[0] + r[1] * N[1]) * ds_hub
 
 
 def delta_W_ext(traction, phi, ds_hub):

@@ -8,6 +8,10 @@ forces are K u and C v with the small-strain stiffness K and C = tau K. A rigid 
 then strains the body by (cos alpha - 1) I: that spurious strain is what makes the kind fail on a
 rolling wheel (see ``spurious_rotation_strain``).
 
+In 3D the frame turns about the axle (z) only: D(alpha) is the rotation of the plane fit of
+``RollingProblem.rigid_body``, and a tilt of the axle (camber, yaw; small on a rolling wheel)
+is read as strain, of its angle squared.
+
 ``"linear-corotational"`` is the paper's split chi = eta + u of Eq. (6): with the rigid motion
 eta(X) = D(alpha) (X - X_c) + z fitted to the current positions x (z the mass centre, alpha the
 least-squares angle), the elastic displacement in the frame of eta is
@@ -52,15 +56,19 @@ def create_problem(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD) -> RollingProb
     return RollingProblem(scene, comm)
 
 
-def rotation(alpha: float) -> np.ndarray:
-    """D(alpha), counter-clockwise."""
+def rotation(alpha: float, gdim: int = 2) -> np.ndarray:
+    """D(alpha), counter-clockwise about z (in 3D the axle: z is left as it is)."""
     c, s = math.cos(alpha), math.sin(alpha)
-    return np.array([[c, -s], [s, c]])
+    D = np.eye(gdim)
+    D[:2, :2] = [[c, -s], [s, c]]
+    return D
 
 
 def perp(x: np.ndarray) -> np.ndarray:
-    """e_z x x for rows x of an (n, 2) array."""
-    return np.column_stack((-x[:, 1], x[:, 0]))
+    """e_z x x for rows x of an (n, 2) or (n, 3) array."""
+    out = np.zeros_like(x)
+    out[:, 0], out[:, 1] = -x[:, 1], x[:, 0]
+    return out
 
 
 def spurious_rotation_strain(alpha: float) -> float:
@@ -85,7 +93,7 @@ class LinearisedProblem(RollingProblem):
         self.corotational = scene.model.kind == "linear-corotational"
         super().__init__(scene, comm)
         n = self.V.dofmap.index_map.size_local
-        self._X = self.V.tabulate_dof_coordinates()[:n, :2]   # owned nodes, reference
+        self._X = self.V.tabulate_dof_coordinates()[:n, :self.gdim]   # owned nodes, reference
         self._r0 = self._X - np.asarray(self.mass_centre)
         self._work2 = self.K.createVecRight()
         self._force = self.K.createVecRight()
@@ -101,7 +109,8 @@ class LinearisedProblem(RollingProblem):
         self.contact_jacobian_form = compat.create_form(
             ufl.derivative(contact_terms, self.u, trial))
         eps_u, eps_phi = ufl.sym(ufl.grad(trial)), ufl.sym(ufl.grad(phi))
-        sigma = c.lame_lambda * ufl.tr(eps_u) * ufl.Identity(2) + 2.0 * c.lame_mu * eps_u
+        sigma = (c.lame_lambda * ufl.tr(eps_u) * ufl.Identity(len(phi))
+                 + 2.0 * c.lame_mu * eps_u)
         self.K = self._matrix(ufl.inner(sigma, eps_phi) * m.dx)
         self._state = self.K.createVecRight()
 
@@ -111,16 +120,18 @@ class LinearisedProblem(RollingProblem):
 
     # -- the bulk forces ------------------------------------------------------------------------
     def _owned(self, f: fem.Function) -> np.ndarray:
-        return compat.petsc_vector(f).array_r.reshape(-1, 2)
+        return compat.petsc_vector(f).array_r.reshape(-1, self.gdim)
+
+    def _mean(self, vec: PETSc.Vec) -> np.ndarray:
+        """Mass-weighted mean of a field (gdim components)."""
+        return np.array([self._vectors[a].dot(vec) for a in "xyz"[:self.gdim]]) / self._mass
 
     def _fit(self, d: np.ndarray):
         """Rigid motion fitted to the owned displacement rows d: (z, alpha, (c, s)), with c and s
         the weighted sums whose atan2 is alpha (``_grad_alpha`` takes them)."""
         vec = self._state
         vec.array[:] = d.ravel()
-        mass = self._mass
-        z = np.array(self.mass_centre) + np.array([self._vectors["x"].dot(vec),
-                                                   self._vectors["y"].dot(vec)]) / mass
+        z = np.array(self.mass_centre) + self._mean(vec)
         c = self._inertia0 + self._vectors["cos"].dot(vec)
         s = self._vectors["sin"].dot(vec)
         return z, math.atan2(s, c), (c, s)
@@ -140,12 +151,11 @@ class LinearisedProblem(RollingProblem):
         if not self.corotational:
             return d, v, None
         z, alpha, cs = self._fit(d)
-        D = rotation(alpha)
+        D = rotation(alpha, self.gdim)
         y = self._X + d - z
         w = perp(y)
         self._state.array[:] = v.ravel()
-        zdot = np.array([self._vectors["x"].dot(self._state),
-                         self._vectors["y"].dot(self._state)]) / self._mass
+        zdot = self._mean(self._state)
         c, s = cs
         sdot, cdot = self._vectors["sin"].dot(self._state), self._vectors["cos"].dot(self._state)
         alpha_dot = (c * sdot - s * cdot) / (c * c + s * s)
@@ -162,7 +172,7 @@ class LinearisedProblem(RollingProblem):
         if frame is None:
             return
         D, w, cs = frame
-        arr = out.array.reshape(-1, 2)
+        arr = out.array.reshape(-1, self.gdim)
         arr[:] = arr @ D.T                          # rows: D K (u~ + tau u~')
         self._moment_arm.array[:] = w.ravel()
         moment = self._moment_arm.dot(out)
@@ -188,6 +198,7 @@ class LinearisedProblem(RollingProblem):
         self._M_total.mult(self._state, self._force)
         b.axpy(1.0, self._force)
         b.axpy(float(self.loads.gravity.value), self._vectors["gravity"])
+        self.constrain(b)
 
     def tangent_coefficients(self) -> tuple[float, float]:
         """(a_M, a_K) of the bulk tangent a_M M + a_K K at the integrator's current values.
@@ -210,10 +221,10 @@ class LinearisedProblem(RollingProblem):
     def frame_rotation(self) -> np.ndarray:
         """D(alpha) of the current unknown at the force level (identity for "linear")."""
         if not self.corotational:
-            return np.eye(2)
+            return np.eye(self.gdim)
         alpha_f = float(self.integrator.alpha_f.value)
         d = (1.0 - alpha_f) * self._owned(self.u) + alpha_f * self._owned(self.u_n)
-        return rotation(self._fit(d)[1])
+        return rotation(self._fit(d)[1], self.gdim)
 
     # -- diagnostics ----------------------------------------------------------------------------
     def _energy_form(self, x: np.ndarray) -> float:
@@ -230,7 +241,7 @@ class LinearisedProblem(RollingProblem):
         """
         d = self._owned(self.u_n)
         z = self._fit(d)[0]
-        turned = (self._X + d - z) @ rotation(alpha).T + z - self._X
+        turned = (self._X + d - z) @ rotation(alpha, self.gdim).T + z - self._X
         u_el, _, _ = self.frame_state(turned, np.zeros_like(turned))
         return 0.5 * self._energy_form(u_el)
 
@@ -291,9 +302,7 @@ class StoredTangentProblem(LinearisedProblem):
     def make_solver(self, atol: float):
         sc = self.scene.solver
         condensed = CondensedNewton(self, atol=atol, max_iterations=sc.max_iterations)
-        return FallbackSolver(self, condensed, lambda: NewtonSolver(
-            self.comm, self.residual_form, self.jacobian_form, self.u, snes_type="newtontr",
-            max_iterations=sc.max_iterations, atol=atol))
+        return FallbackSolver(self, condensed, lambda: self.newton_solver("newtontr", atol))
 
     def assemble_residual(self, b: PETSc.Vec) -> None:
         RollingProblem.assemble_residual(self, b)
@@ -397,12 +406,17 @@ class AndersonMixing:
         return self.xs[-1] + f - (dX + dF) @ gamma
 
 
+def node_dofs(nodes: np.ndarray, gdim: int) -> np.ndarray:
+    """The gdim dofs (components in order) of each node, node by node."""
+    return (gdim * np.asarray(nodes)[:, None] + np.arange(gdim)).ravel()
+
+
 def tread_dofs(problem: LinearisedProblem, comm: MPI.Comm) -> np.ndarray:
-    """Global dof numbers (x and y of each node, sorted) of every node on the tread, from the
-    tread nodes of every rank (ghosts included: a node owned by one rank may lie on tread
-    facets of another's cells only)."""
+    """Global dof numbers (every component of each node, sorted) of every node on the tread,
+    from the tread nodes of every rank (ghosts included: a node owned by one rank may lie on
+    tread facets of another's cells only)."""
     nodes = np.unique(np.concatenate(comm.allgather(problem.tread_nodes()[1])))
-    return np.column_stack((2 * nodes, 2 * nodes + 1)).ravel()
+    return node_dofs(nodes, problem.gdim)
 
 
 class BulkFactor:
@@ -473,7 +487,7 @@ class BulkFactor:
                    owned: np.ndarray | None = None) -> np.ndarray:
         """Columns ``columns`` of G = P A^-1 P^T for the global dofs ``dofs``, on every rank.
 
-        If ``owned`` (an array of the tread dofs by this rank's rows) is given, the same columns
+        If ``owned`` (an array of len(columns) by this rank's rows) is given, the same columns
         of A^-1 P^T, owned rows only, are stored in its rows as well.
         """
         n, m = len(dofs), len(columns)
@@ -498,7 +512,8 @@ class BulkFactor:
             rows[:, start:start + len(block)] = values[dofs[mine] - rstart]
             if owned is not None:
                 lo = self.range[0] - rstart
-                owned[block] = values[lo:lo + self.range[1] - self.range[0]].T
+                owned[start:start + len(block)] = values[lo:lo + self.range[1]
+                                                         - self.range[0]].T
             B.destroy()
             X.destroy()
         if sequential:
@@ -565,8 +580,13 @@ class CondensedNewton:
         self._tread_local, self._tread_owned = local[owned], glob[owned]
         self._tread_y = X[owned, 1]
         self._near = 2.0 * problem.scene.mesh.tread_size
+        self.gdim = problem.gdim
+        rstart = problem.K.getOwnershipRange()[0]
+        self._constrained = (rstart + problem.constrained).astype(PETSc.IntType)
         options = PETSc.Options()
-        self.backend = options.getString("rolling_bulk_factor", "redundant")
+        # a sequential copy of a 3D wheel's matrix on every rank would not scale
+        self.backend = options.getString("rolling_bulk_factor",
+                                         "redundant" if self.gdim == 2 else "mumps")
         self.reasons: dict[int, int] = {}
         self.factorisations = 0
         self.monitor = options.hasName("rolling_snes_monitor")
@@ -591,13 +611,18 @@ class CondensedNewton:
         A = p.K.duplicate(copy=True)
         A.scale(a_stiff)
         A.axpy(a_mass, p.mass_matrix, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        if len(self._constrained):      # u_z = 0 on the sides
+            A.zeroRowsColumns(self._constrained, 1.0)
         factor = BulkFactor(A, self.comm, self.backend)
         n = len(self.tread)
         owned = A.getOwnershipRange()[1] - A.getOwnershipRange()[0]
-        keep = self.comm.allreduce(8 * owned * n, op=MPI.MAX) <= self.MAX_COLUMN_BYTES
+        # G's and Z's columns are computed as tread dofs first come near the support line and
+        # stored in the order computed ("slot" maps a tread position to its column): a 3D
+        # tread has far more dofs than ever touch the bedding in a run.
         entry = {"a_mass": a_mass, "a_stiff": a_stiff, "factor": factor, "A": A,
-                 "G": np.empty((n, n)), "known": np.zeros(n, dtype=bool),
-                 "Z": np.empty((n, owned)) if keep else None}     # Z^T, rows contiguous
+                 "G": np.empty((n, 0)), "slot": np.full(n, -1), "count": 0,
+                 "owned_bytes": self.comm.allreduce(8 * owned, op=MPI.MAX),
+                 "Z": np.empty((0, owned))}      # rows: columns of A^-1 P^T, owned entries
         self._factors.insert(0, entry)
         for old in self._factors[self.CACHE:]:
             self._release(old)
@@ -619,21 +644,26 @@ class CondensedNewton:
         contact has a quadrature point below the line, so its nodes lie less than a facet
         length above it (``_near``: two tread element sizes).
         """
+        gdim = self.gdim
         compat.assemble_matrix_into(self.Kc, self.problem.contact_jacobian_form)
-        y = self._tread_y + self.problem.u.x.array.reshape(-1, 2)[self._tread_local, 1]
+        y = self._tread_y + self.problem.u.x.array.reshape(-1, gdim)[self._tread_local, 1]
         level = float(self.problem.params.level.value)
         mine = np.sort(self._tread_owned[y < level + self._near])
         nodes = np.unique(np.concatenate(self.comm.allgather(mine)))
-        dofs = np.column_stack((2 * nodes, 2 * nodes + 1)).ravel().astype(PETSc.IntType)
-        rows = np.column_stack((2 * mine, 2 * mine + 1)).ravel().astype(PETSc.IntType)
+        dofs = node_dofs(nodes, gdim).astype(PETSc.IntType)
+        rows = node_dofs(mine, gdim).astype(PETSc.IntType)
         block = (self.Kc.getValues(rows, dofs).reshape(len(rows), len(dofs)) if len(rows)
                  else np.zeros((0, len(dofs))))
         dense = np.zeros((len(dofs), len(dofs)))
         for where, values in self.comm.allgather((rows, block)):
             dense[np.searchsorted(dofs, where)] = values
+        if len(self._constrained):      # u_z = 0 on the sides: no contact stiffness there
+            fixed = np.isin(dofs, np.concatenate(self.comm.allgather(self._constrained)))
+            dense[fixed, :] = 0.0
+            dense[:, fixed] = 0.0
         # the nodes with an entry: the patch
-        used = (np.abs(dense) > 0.0).reshape(len(nodes), 2, len(nodes), 2).any(axis=(1, 3))
-        keep = np.repeat(used.any(axis=1) | used.any(axis=0), 2)
+        used = (np.abs(dense) > 0.0).reshape(len(nodes), gdim, len(nodes), gdim).any(axis=(1, 3))
+        keep = np.repeat(used.any(axis=1) | used.any(axis=0), gdim)
         return dofs[keep], dense[np.ix_(keep, keep)]
 
     def _gather(self, vec: PETSc.Vec, dofs: np.ndarray) -> np.ndarray:
@@ -646,36 +676,47 @@ class CondensedNewton:
 
     # -- the iteration --------------------------------------------------------------------------
     def _rotate(self, vec: PETSc.Vec, D: np.ndarray) -> None:
-        arr = vec.array.reshape(-1, 2)
+        arr = vec.array.reshape(-1, self.gdim)
         arr[:] = arr @ D.T
 
     def _complete(self, entry: dict, positions: np.ndarray) -> None:
-        """Compute the columns of G that the contact set needs and were not computed yet."""
-        missing = positions[~entry["known"][positions]]
+        """Compute the columns of G (and Z) that the contact set needs and were not computed
+        yet; Z is dropped (the second solve used instead) once it would pass
+        ``MAX_COLUMN_BYTES``."""
+        missing = positions[entry["slot"][positions] < 0]
         if len(missing) == 0:
             return
+        count = entry["count"] + len(missing)
+        if entry["Z"] is not None and count * entry["owned_bytes"] > self.MAX_COLUMN_BYTES:
+            entry["Z"] = None
+        owned = None if entry["Z"] is None else np.empty((len(missing), entry["Z"].shape[1]))
         with profiling.timer("factorisation"):
-            entry["G"][:, missing] = entry["factor"].compliance(self.tread, missing,
-                                                                entry["Z"])
-        entry["known"][missing] = True
+            columns = entry["factor"].compliance(self.tread, missing, owned)
+        entry["G"] = np.hstack((entry["G"], columns))
+        if owned is not None:
+            entry["Z"] = np.vstack((entry["Z"], owned))
+        entry["slot"][missing] = np.arange(entry["count"], count)
+        entry["count"] = count
 
     def _step(self, entry: dict, D: np.ndarray) -> None:
         """Solve T dx = b for the Newton correction, into ``self._y`` (global frame)."""
-        factor, G = entry["factor"], entry["G"]
+        factor = entry["factor"]
         self.b.copy(self._rb)
         self._rotate(self._rb, D.T)
         with profiling.timer("jacobian assembly"):
             active, Kc = self._contact_block()
         factor.solve(self._rb, self._y)
         if len(active):
-            turn = np.kron(np.eye(len(active) // 2), D)   # D on every node
-            Kc_b = turn.T @ Kc @ turn                      # D^T (2x2 node block) D
+            turn = np.kron(np.eye(len(active) // self.gdim), D)   # D on every node
+            Kc_b = turn.T @ Kc @ turn                      # D^T (node block) D
             pos = np.searchsorted(self.tread, active)
             self._complete(entry, pos)
+            slots = entry["slot"][pos]
             y_c = self._gather(self._y, active)
-            lam = np.linalg.solve(np.eye(len(active)) + Kc_b @ G[np.ix_(pos, pos)], Kc_b @ y_c)
+            lam = np.linalg.solve(np.eye(len(active)) + Kc_b @ entry["G"][np.ix_(pos, slots)],
+                                  Kc_b @ y_c)
             if entry["Z"] is not None:      # A^-1 (r_b - P_c^T l) = y - (A^-1 P_c^T) l
-                self._y.array[:] -= lam @ entry["Z"][pos]
+                self._y.array[:] -= lam @ entry["Z"][slots]
             else:
                 rstart, rend = self._rb.getOwnershipRange()
                 mine = (active >= rstart) & (active < rend)

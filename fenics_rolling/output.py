@@ -27,6 +27,9 @@ TIMESERIES_COLUMNS = (
     "external_work", "viscous_dissipation", "friction_dissipation", "settle_dissipation",
     "energy_residual", "newton_iterations", "dt", "retries",
 )
+#: ... and the 3D scene's extra columns: the centre's z and v_z, the lateral contact force (N),
+#: the lateral slip (m/s) and the axle's tilt angles camber and yaw (rad).
+TIMESERIES_COLUMNS_3D = ("z3", "v3", "lateral_force", "lateral_slip", "camber", "yaw")
 PROBE_COLUMNS = ("t", "probe", "x", "y", "vx", "vy")
 #: Columns of patch.csv: per step, every tread node below the support line (in contact).
 #: node: global node number; theta: its reference angle from the lowest tread point (rad,
@@ -35,6 +38,18 @@ PROBE_COLUMNS = ("t", "probe", "x", "y", "vx", "vy")
 #: traction p_t of Eq. (9) (Pa); stick: 1 where |slip| < the stick velocity (p_t above 90 % of
 #: kappa p_n), else 0.
 PATCH_COLUMNS = ("t", "node", "theta", "x_rel", "y", "slip", "pressure", "traction", "stick")
+#: In 3D also z (m), the lateral slip v_z (m/s) and the lateral traction p_tz (Pa).
+PATCH_COLUMNS_3D = ("z", "slip_z", "traction_z")
+
+
+def timeseries_columns(gdim: int) -> tuple[str, ...]:
+    """The columns of timeseries.csv of a scene of dimension ``gdim``."""
+    return TIMESERIES_COLUMNS + (TIMESERIES_COLUMNS_3D if gdim == 3 else ())
+
+
+def patch_columns(gdim: int) -> tuple[str, ...]:
+    """The columns of patch.csv of a scene of dimension ``gdim``."""
+    return PATCH_COLUMNS + (PATCH_COLUMNS_3D if gdim == 3 else ())
 
 
 class ProbeOutside(ValueError):
@@ -149,16 +164,17 @@ class RunOutput:
         self.comm = comm
         self._closed = False
         self._ts = self._probes = self._patch = None
+        self.columns = timeseries_columns(msh.geometry.dim)
         if comm.rank == 0:
             self._ts_file = open(folder / "timeseries.csv", "w", newline="")
             self._ts = csv.writer(self._ts_file)
-            self._ts.writerow(TIMESERIES_COLUMNS)
+            self._ts.writerow(self.columns)
             self._probe_file = open(folder / "probes.csv", "w", newline="")
             self._probes = csv.writer(self._probe_file)
             self._probes.writerow(PROBE_COLUMNS)
             self._patch_file = open(folder / "patch.csv", "w", newline="")
             self._patch = csv.writer(self._patch_file)
-            self._patch.writerow(PATCH_COLUMNS)
+            self._patch.writerow(patch_columns(msh.geometry.dim))
             for f in (self._ts_file, self._probe_file, self._patch_file):
                 f.flush()
         self._xdmf = None
@@ -168,7 +184,7 @@ class RunOutput:
 
     def write_row(self, row: dict) -> None:
         if self._ts is not None:
-            self._ts.writerow([_format(row.get(c, float("nan"))) for c in TIMESERIES_COLUMNS])
+            self._ts.writerow([_format(row.get(c, float("nan"))) for c in self.columns])
             self._ts_file.flush()
 
     def write_probes(self, t: float, values) -> None:
@@ -179,11 +195,12 @@ class RunOutput:
             self._probe_file.flush()
 
     def write_patch(self, t: float, rows) -> None:
-        """Rows (n, 8) of node, theta, x_rel, y, slip, pressure, traction, stick (rank 0)."""
+        """Rows (n, 8) of node, theta, x_rel, y, slip, pressure, traction, stick, and in 3D
+        (n, 11) with z, slip_z, traction_z (rank 0)."""
         if self._patch is not None and rows is not None:
             for r in rows:
                 self._patch.writerow([_format(t), int(r[0])] + [_format(x) for x in r[1:7]]
-                                     + [int(r[7])])
+                                     + [int(r[7])] + [_format(x) for x in r[8:]])
             self._patch_file.flush()
 
     def write_fields(self, t: float, functions) -> None:

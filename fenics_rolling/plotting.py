@@ -314,6 +314,32 @@ def figure_patch(run: RunData):
     return fig
 
 
+def figure_lateral(run: RunData):
+    """3D runs: the footprint of the patch at its last output step (nodes in contact in the
+    support plane, coloured by the bedding pressure), and the lateral force, slip and tilt."""
+    fig, (ax1, ax2) = _figure(2, size=(9.0, 8.0))
+    patch, s = run.patch, run.series
+    if patch and "z" in patch:
+        last = patch["t"] == patch["t"][-1]
+        art = ax1.scatter(patch["x_rel"][last], patch["z"][last], c=patch["pressure"][last],
+                          s=18, cmap="viridis", linewidths=0)
+        fig.colorbar(art, ax=ax1, label="bedding pressure $p_n$ (Pa)")
+        ax1.set_aspect("equal")
+        ax1.set_xlabel(r"$x - \bar z_1$ (m)")
+        ax1.set_ylabel("z (m), along the axle")
+        ax1.set_title(f"contact footprint at t = {patch['t'][-1]:.4g} s")
+    ax2.plot(s["t"], s["lateral_force"], label="lateral contact force (N)")
+    ax2.set_xlabel("t (s)")
+    ax2.set_ylabel("force (N)")
+    twin = ax2.twinx()
+    twin.plot(s["t"], s["lateral_slip"], color="tab:orange", label="lateral slip (m/s)")
+    twin.plot(s["t"], s["camber"], color="tab:green", ls="--", label="camber (rad)")
+    twin.set_ylabel("slip (m/s), camber (rad)")
+    lines = ax2.get_lines() + twin.get_lines()
+    ax2.legend(lines, [ln.get_label() for ln in lines], loc="upper left", fontsize="small")
+    return fig
+
+
 # -- the energy audit -----------------------------------------------------------------------------
 ENERGY_TERMS = ("kinetic_energy", "strain_energy", "bedding_energy", "gravity_energy",
                 "external_work", "viscous_dissipation", "friction_dissipation",
@@ -350,7 +376,10 @@ def plot_run(folder, exaggeration: float = DEFAULT_EXAGGERATION) -> list[pathlib
     out = run.folder / "figures"
     out.mkdir(exist_ok=True)
     files = []
-    for name, build in FIGURES.items():
+    figures = dict(FIGURES)
+    if "lateral_force" in run.series:
+        figures["lateral.png"] = figure_lateral
+    for name, build in figures.items():
         fig = build(run, exaggeration) if build is figure_rigid_body else build(run)
         files.append(_save(fig, out / name))
     return files
@@ -366,7 +395,9 @@ def plot_folder(folder, exaggeration: float = DEFAULT_EXAGGERATION,
 
     figures = plot_run(folder, exaggeration)
     out, note, shots = pathlib.Path(folder) / "figures", "", []
-    if pictures and not (pathlib.Path(folder) / "fields.h5").exists():
+    if pictures and "lateral_force" in load_run(folder).series:
+        note = "3D run: no wheel pictures (open fields.xdmf in ParaView)"
+    elif pictures and not (pathlib.Path(folder) / "fields.h5").exists():
         note = "no fields.h5: no wheel pictures"
     elif pictures:
         try:

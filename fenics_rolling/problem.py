@@ -26,14 +26,24 @@ from fenics_rolling.solver import NewtonSolver
 
 @dataclasses.dataclass
 class RigidBody:
-    """Rigid-body motion eta(X) = D(alpha) X + z of Eq. (6), from averages over the body."""
+    """Rigid-body motion eta(X) = D(alpha) X + z of Eq. (6), from averages over the body.
 
-    centre: tuple[float, float]
-    velocity: tuple[float, float]
+    ``centre`` and ``velocity`` have gdim components; ``angle_wrapped`` and ``omega_z`` are the
+    rotation about the axle (z). In 3D ``omega_x``, ``omega_y`` are the rates about the other
+    axes, and ``camber`` (axle tilted up at +z) and ``yaw`` (axle turned towards +x at +z) the
+    tilt of the best-fit rotation's axle.
+    """
+
+    centre: tuple
+    velocity: tuple
     angle_wrapped: float
     omega_z: float
     angular_momentum: float = 0.0
     polar_inertia: float = 0.0
+    omega_x: float = 0.0
+    omega_y: float = 0.0
+    camber: float = 0.0
+    yaw: float = 0.0
 
 
 class RollingProblem:
@@ -42,13 +52,19 @@ class RollingProblem:
     def __init__(self, scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD):
         self.scene = scene
         self.comm = comm
-        w = scene.wheel
+        w, me = scene.wheel, scene.mesh
         with profiling.timer("mesh"):
-            self.wheel = geometry.build_wheel_2d(comm, scene.reference_centre, w.outer_radius,
-                                                 w.hub_radius, scene.mesh.size,
-                                                 scene.mesh.degree, scene.mesh.tread_size)
+            if me.dim == 3:
+                self.wheel = geometry.build_wheel_3d(comm, scene.reference_centre,
+                                                     w.outer_radius, w.hub_radius, w.width,
+                                                     me.size, me.degree, me.tread_size)
+            else:
+                self.wheel = geometry.build_wheel_2d(comm, scene.reference_centre,
+                                                     w.outer_radius, w.hub_radius, me.size,
+                                                     me.degree, me.tread_size)
         msh = self.wheel.msh
         self.msh = msh
+        self.gdim = msh.geometry.dim
         self.V = compat.vector_space(msh, scene.mesh.degree)
         self.Q = compat.scalar_space(msh, scene.mesh.degree)
         V = self.V
@@ -66,6 +82,7 @@ class RollingProblem:
                                               scene.solver.contact_quadrature_degree)
         self.matrix_assemblies = 0
         self._tread = None
+        self._constrain_sides()
         self._measure_hub()
         with profiling.timer("jit"):    # JIT (or cache load) + one-off assembly
             self._build_residual()
@@ -93,6 +110,26 @@ class RollingProblem:
         c.hub_length.value = length
         c.hub_area.value = area
         c.line_mass.value = self.scene.loads.axle_mass / length
+
+    def _constrain_sides(self) -> None:
+        """``model.sides = "plane-strain"``: u_z = 0 on both sides (3D). ``bcs`` holds the
+        dolfinx condition for Jacobian assembly, ``constrained`` the owned entries of the dof
+        array (block index * 3 + 2) whose residual is set to zero."""
+        self.bcs, self.constrained = [], np.zeros(0, dtype=np.int32)
+        if self.gdim != 3 or self.scene.model.sides != "plane-strain":
+            return
+        facets = self.wheel.facet_tags.find(geometry.SIDES)
+        Vz, _ = self.V.sub(2).collapse()
+        dofs = compat.locate_dofs_sub(self.V.sub(2), Vz, self.msh.topology.dim - 1, facets)
+        zero = fem.Function(Vz)
+        self.bcs = [fem.dirichletbc(zero, dofs, self.V.sub(2))]
+        owned = self.V.dofmap.index_map.size_local * 3
+        self.constrained = dofs[0][dofs[0] < owned]
+
+    def constrain(self, b) -> None:
+        """Zero the residual (a PETSc vector, owned part) at the constrained dofs."""
+        if len(self.constrained):
+            b.array[self.constrained] = 0.0
 
     # -- residual and Jacobian ----------------------------------------------------------------
     def _time_levels(self):
@@ -141,12 +178,19 @@ class RollingProblem:
     def assemble_residual(self, b) -> None:
         """Assemble the residual at the current unknown ``u`` into the PETSc vector ``b``."""
         compat.assemble_vector_into(b, self.residual_form)
+        self.constrain(b)
+
+    def newton_solver(self, snes_type: str, atol: float) -> NewtonSolver:
+        """PETSc SNES Newton on this model's residual with its exact Jacobian."""
+        sc = self.scene.solver
+        return NewtonSolver(self.comm, self.residual_form, self.jacobian_form, self.u,
+                            snes_type=snes_type, max_iterations=sc.max_iterations, atol=atol,
+                            linear_solver=sc.linear_solver, bcs=self.bcs,
+                            constrain=self.constrain)
 
     def make_solver(self, atol: float):
         """The nonlinear solver of this model: PETSc SNES (Newton) with the exact Jacobian."""
-        sc = self.scene.solver
-        return NewtonSolver(self.comm, self.residual_form, self.jacobian_form, self.u,
-                            snes_type=sc.snes_type, max_iterations=sc.max_iterations, atol=atol)
+        return self.newton_solver(self.scene.solver.snes_type, atol)
 
     # -- diagnostics --------------------------------------------------------------------------
     def _build_diagnostics(self) -> None:
@@ -163,18 +207,20 @@ class RollingProblem:
         hub_t = forms.hub_traction(ufl.FacetNormal(self.msh), u, c.hub_length, c.hub_area,
                                    self.loads_now)
         stick = c.stick_velocity
+        slip = forms.slip_velocity(v)
         scalars = {
             "strain_energy": materials.svk_energy_density(E, lmbda, mu) * m.dx,
             "bedding_energy": contact.bedding_energy_density(y, c.level, c.modulus) * m.ds_tread,
             "external_power": ufl.inner(hub_t, v) * m.ds_hub,
             "viscous_power": ufl.inner(S_v, E_rate) * m.dx,
-            "friction_power": -traction[0] * forms.slip_velocity(v) * m.ds_tread,
+            "friction_power": forms.friction_power(traction, v) * m.ds_tread,
             "normal_force": traction[1] * m.ds_tread,
             "tangential_force": traction[0] * m.ds_tread,
             "contact_length": contact.in_contact(y, c.level) * m.ds_tread,
-            "stick_length": contact.sticking(y, c.level, forms.slip_velocity(v), stick)
-            * m.ds_tread,
+            "stick_length": contact.sticking(y, c.level, slip, stick) * m.ds_tread,
         }
+        if self.gdim == 3:
+            scalars["lateral_force"] = traction[2] * m.ds_tread
         self._scalar_forms = {k: compat.create_form(f) for k, f in scalars.items()}
 
         # Linear functionals and quadratic forms of the state, assembled once.
@@ -182,27 +228,47 @@ class RollingProblem:
         trial = ufl.TrialFunction(self.V)
         one = fem.Constant(self.msh, np.float64(1.0))
         self._mass = compat.assemble_scalar(compat.create_form(rho * one * m.dx), self.comm)
+        gdim = self.gdim
         first = [compat.assemble_scalar(compat.create_form(rho * X[i] * m.dx), self.comm)
-                 for i in range(2)]
-        self.mass_centre = (first[0] / self._mass, first[1] / self._mass)
+                 for i in range(gdim)]
+        self.mass_centre = tuple(f / self._mass for f in first)
         c.mass_centre.value[:] = self.mass_centre
         Xc = X - c.mass_centre
-        self._inertia0 = compat.assemble_scalar(compat.create_form(rho * ufl.inner(Xc, Xc) * m.dx),
-                                                self.comm)
+        Xc_xy, phi_xy = ufl.as_vector((Xc[0], Xc[1])), ufl.as_vector((phi[0], phi[1]))
+        # the rotation about the axle is fitted in the plane of the wheel (x, y), so in 3D
+        # it is the 2D fit of every section, mass-weighted
+        self._inertia0 = compat.assemble_scalar(
+            compat.create_form(rho * ufl.inner(Xc_xy, Xc_xy) * m.dx), self.comm)
         lm, ds_lm = c.line_mass, m.ds_hub
-        linear = {
-            "x": rho * phi[0] * m.dx,
-            "y": rho * phi[1] * m.dx,
-            "cos": rho * ufl.inner(Xc, phi) * m.dx,
+        axes = "xyz"[:gdim]
+        linear = {axis: rho * phi[i] * m.dx for i, axis in enumerate(axes)}
+        linear.update({
+            "cos": rho * ufl.inner(Xc_xy, phi_xy) * m.dx,
             "sin": rho * kinematics.cross_2d(Xc, phi) * m.dx,
             "gravity": rho * phi[1] * m.dx + lm * phi[1] * ds_lm,
-        }
+        })
+        if gdim == 3:
+            # H_ij = int rho x_i (X - X_c)_j: linear in u (H0 + h_ij . u); its polar factor is
+            # the best-fit 3D rotation (camber, yaw). L_x, L_y: angular momentum about x, y.
+            for i in range(3):
+                for j in range(3):
+                    linear[f"H{i}{j}"] = rho * phi[i] * Xc[j] * m.dx
+            linear["Lx"] = rho * (Xc[1] * phi[2] - Xc[2] * phi[1]) * m.dx
+            linear["Ly"] = rho * (Xc[2] * phi[0] - Xc[0] * phi[2]) * m.dx
+            self._H0 = np.array([[compat.assemble_scalar(
+                compat.create_form(rho * Xc[i] * Xc[j] * m.dx), self.comm) for j in range(3)]
+                for i in range(3)])
+            # reference inertia about the x and y axes through the mass centre
+            self._inertia_xy = (self._H0[1, 1] + self._H0[2, 2], self._H0[0, 0] + self._H0[2, 2])
         self._vectors = {k: compat.assemble_vector_new(compat.create_form(f))
                          for k, f in linear.items()}
         mass = rho * ufl.inner(trial, phi) * m.dx
         self._M_body = self._matrix(mass)
         self._M_total = self._matrix(mass + lm * ufl.inner(trial, phi) * ds_lm)
         self._C_cross = self._matrix(rho * kinematics.cross_2d(trial, phi) * m.dx)
+        if gdim == 3:
+            self._C_cross_x = self._matrix(rho * (trial[1] * phi[2] - trial[2] * phi[1]) * m.dx)
+            self._C_cross_y = self._matrix(rho * (trial[2] * phi[0] - trial[0] * phi[2]) * m.dx)
         self._work = self._M_body.createVecRight()
 
         # Contact pressure for the XDMF output (interpolated at the P-k nodes).
@@ -245,16 +311,36 @@ class RollingProblem:
         rotation with the body's angular momentum L and polar inertia I_c about z.
         """
         u, v, mass = self.u_n, self.v_n, self._mass
-        ubar = (self._dot("x", u) / mass, self._dot("y", u) / mass)
-        vbar = (self._dot("x", v) / mass, self._dot("y", v) / mass)
-        centre = (self.mass_centre[0] + ubar[0], self.mass_centre[1] + ubar[1])
+        axes = "xyz"[:self.gdim]
+        ubar = tuple(self._dot(a, u) / mass for a in axes)
+        vbar = tuple(self._dot(a, v) / mass for a in axes)
+        centre = tuple(x0 + du for x0, du in zip(self.mass_centre, ubar))
         c = self._inertia0 + self._dot("cos", u)
         s = self._dot("sin", u)
         ang_mom = (self._dot("sin", v) + self._quadratic(self._C_cross, u, v)
                    - mass * (ubar[0] * vbar[1] - ubar[1] * vbar[0]))
+        # |x - z|^2 in the plane; in 3D M_body also holds u_z^2, taken out with the z cross
+        # terms being small: the polar inertia is used for omega_z only (error O(u_z^2 / R^2))
         polar = (self._inertia0 + 2.0 * self._dot("cos", u)
                  + self._quadratic(self._M_body, u, u) - mass * (ubar[0]**2 + ubar[1]**2))
-        return RigidBody(centre, vbar, math.atan2(s, c), ang_mom / polar, ang_mom, polar)
+        body = RigidBody(centre, vbar, math.atan2(s, c), ang_mom / polar, ang_mom, polar)
+        if self.gdim == 3:
+            body.omega_x, body.omega_y = (
+                (self._dot(f"L{a}", v) + self._quadratic(C, u, v)
+                 - mass * (ubar[i] * vbar[j] - ubar[j] * vbar[i])) / inertia
+                for a, C, (i, j), inertia in zip("xy", (self._C_cross_x, self._C_cross_y),
+                                                  ((1, 2), (2, 0)), self._inertia_xy))
+            H = self._H0 + np.array([[self._dot(f"H{i}{j}", u) for j in range(3)]
+                                     for i in range(3)])
+            left, _, right = np.linalg.svd(H)
+            rotation = left @ right
+            if np.linalg.det(rotation) < 0.0:
+                left[:, -1] *= -1.0
+                rotation = left @ right
+            axle = rotation[:, 2]
+            body.camber = math.asin(max(-1.0, min(1.0, axle[1])))
+            body.yaw = math.atan2(axle[0], axle[2])
+        return body
 
     @property
     def mass_matrix(self):
@@ -272,34 +358,43 @@ class RollingProblem:
             facets = self.wheel.facet_tags.find(geometry.TREAD)
             local = compat.locate_dofs(self.V, self.msh.topology.dim - 1, facets)
             glob = self.V.dofmap.index_map.local_to_global(local)
-            X = self.V.tabulate_dof_coordinates()[local, :2]
-            r = X - np.asarray(self.wheel.centre)
+            X = self.V.tabulate_dof_coordinates()[local, :self.gdim]
+            r = X[:, :2] - np.asarray(self.wheel.centre[:2])
             self._tread = (local, glob, np.arctan2(r[:, 0], -r[:, 1]), X)
         return self._tread
 
     def patch_rows(self, centre_x: float) -> np.ndarray | None:
         """The tread nodes in contact at the stored state, gathered on rank 0 (None elsewhere).
 
-        Rows: node, theta, x - centre_x, y, slip v_x, p_n, p_t (Eq. (9) at the node), stick;
-        see ``output.PATCH_COLUMNS``. Nodal values, each node once (ghost copies dropped).
+        Rows: node, theta, x - centre_x, y, slip v_x, p_n, p_t (Eq. (9) at the node), stick,
+        and in 3D z, slip v_z, p_tz; see ``output.patch_columns``. Nodal values, each node once
+        (ghost copies dropped).
         """
-        c, law = self.params, self.scene.friction.law
+        c, law, gdim = self.params, self.scene.friction.law, self.gdim
         local, glob, theta, X = self.tread_nodes()
-        u = self.u_n.x.array.reshape(-1, 2)[local]
-        v = self.v_n.x.array.reshape(-1, 2)[local]
+        u = self.u_n.x.array.reshape(-1, gdim)[local]
+        v = self.v_n.x.array.reshape(-1, gdim)[local]
         y = X[:, 1] + u[:, 1]
         level, k = float(c.level.value), float(c.modulus.value)
         hit = y < level
         p_n = k * (level - y[hit])
-        slip = v[hit, 0]
+        slip = v[hit][:, [0, 2]] if gdim == 3 else v[hit, :1]
+        nu = float(c.regularisation_velocity.value)
+        speed = np.sqrt(np.sum(slip**2, axis=1) + (contact.SLIP_FLOOR * nu) ** 2)
         if law == "none":
-            p_t = np.zeros_like(p_n)
+            p_t = np.zeros_like(slip)
+        elif gdim == 2:
+            p_t = -(2.0 * float(c.friction_coefficient.value) / math.pi) * (
+                p_n * np.arctan(slip[:, 0] / nu))[:, None]
         else:
-            p_t = -(2.0 * float(c.friction_coefficient.value) / math.pi) * p_n * np.arctan(
-                slip / float(c.regularisation_velocity.value))
-        stick = np.abs(slip) < float(c.stick_velocity.value)
-        rows = np.column_stack((glob[hit], theta[hit], X[hit, 0] + u[hit, 0] - centre_x, y[hit],
-                                slip, p_n, p_t, stick))
+            p_t = -(2.0 * float(c.friction_coefficient.value) / math.pi) * (
+                p_n * np.arctan(speed / nu) / speed)[:, None] * slip
+        stick = np.sqrt(np.sum(slip**2, axis=1)) < float(c.stick_velocity.value)
+        columns = [glob[hit], theta[hit], X[hit, 0] + u[hit, 0] - centre_x, y[hit], slip[:, 0],
+                   p_n, p_t[:, 0], stick]
+        if gdim == 3:
+            columns += [X[hit, 2] + u[hit, 2], slip[:, 1], p_t[:, 1]]
+        rows = np.column_stack(columns)
         gathered = self.comm.gather(rows, root=0)
         if self.comm.rank != 0:
             return None

@@ -3,8 +3,10 @@
 A scene is a TOML file with the sections ``wheel``, ``mesh``, ``material``, ``bedding``,
 ``friction``, ``loads``, ``time``, ``model``, ``output`` and ``solver``. Any key missing from a
 user's file takes the value of the embedded default scene (``fenics_rolling/scenes/default.toml``).
-SI units are used everywhere; the model is 2D (plane strain), so forces, masses and moments are per
-metre of width. The y axis points up and the wheel rolls in the x direction.
+SI units are used everywhere. The y axis points up, the wheel rolls in the x direction and its axle
+is the z axis. With ``mesh.dim = 2`` the model is plane strain and forces, masses and moments are
+per metre of width; with ``mesh.dim = 3`` the wheel is a tyre of ``wheel.width`` (from z = -w/2 to
+w/2) and they are totals (N, kg, N m).
 
 Every value is checked when the dataclasses are built; an invalid value raises `SceneError` with a
 one-line message naming the full key, the offending value and what is allowed, e.g.
@@ -214,17 +216,20 @@ class Wheel:
         outer_radius: Radius of the tread (m), > 0.
         hub_radius: Radius of the rigid hub (m), > 0 and < ``outer_radius``.
         initial_gap: Gap between the lowest tread point and the bedding level at t = 0 (m), >= 0.
+        width: Width of the tyre along the axle (m), > 0; used by 3D scenes (``mesh.dim = 3``).
     """
 
     outer_radius: float = _unit("m")
     hub_radius: float = _unit("m")
     initial_gap: float = _unit("m")
+    width: float = _unit("m")
 
     def __post_init__(self) -> None:
         check = _Checker(self, "wheel")
         outer = check.real("outer_radius", gt=0.0)
         hub = check.real("hub_radius", gt=0.0)
         check.real("initial_gap", ge=0.0)
+        check.real("width", gt=0.0)
         if hub >= outer:
             _fail("wheel.hub_radius", hub, f"must be < wheel.outer_radius ({_num(outer)})")
 
@@ -236,7 +241,8 @@ class Mesh:
     Attributes:
         size: Target element size (m), > 0 and <= (outer_radius - hub_radius)/2.
         degree: Polynomial degree of both the geometry and the displacement (-), 1 or 2.
-        dim: Spatial dimension (-); only 2 is implemented.
+        dim: Spatial dimension (-): 2 (plane strain, per metre of width) or 3 (a tyre of
+            ``wheel.width``, totals).
         tread_size: Element size at the tread (m), > 0 and <= size; the size grows from it to
             ``size`` over half the tyre's thickness (resolves the contact patch).
     """
@@ -253,9 +259,7 @@ class Mesh:
         if tread > self.size:
             _fail("mesh.tread_size", tread, f"must be <= mesh.size ({_num(self.size)})")
         check.integer("degree", choices=(1, 2))
-        dim = check.integer("dim")
-        if dim != 2:
-            _fail("mesh.dim", dim, "must be 2 (3D is not implemented yet)")
+        check.integer("dim", choices=(2, 3))
 
 
 @dataclass(frozen=True)
@@ -334,7 +338,8 @@ class Friction:
 
 @dataclass(frozen=True)
 class Loads:
-    """Loads on the wheel; 2D, so forces, masses and moments are per metre of width.
+    """Loads on the wheel: per metre of width in 2D, totals in 3D (units for 2D below; in 3D
+    N, kg and N m).
 
     Attributes:
         gravity: Gravitational acceleration (m/s^2), >= 0, acting in -y.
@@ -343,6 +348,8 @@ class Loads:
         moment: Driving moment (N m/m), any finite value; positive drives the wheel in +x.
         braking_moment: Braking moment (N m/m), >= 0; opposes the rotation.
         axle_force: Horizontal force F_Z on the axle (N/m), any finite value; + is +x.
+        lateral_force: Lateral force on the axle along +z (N), 3D only (must be 0 in 2D); ramped
+            in with the drive loads.
         ramp_time: Time over which the loads are ramped up (s), >= 0.
     """
 
@@ -352,6 +359,7 @@ class Loads:
     moment: float = _unit("N m/m")
     braking_moment: float = _unit("N m/m")
     axle_force: float = _unit("N/m")
+    lateral_force: float = _unit("N")
     ramp_time: float = _unit("s")
 
     def __post_init__(self) -> None:
@@ -362,6 +370,7 @@ class Loads:
         check.real("moment")
         check.real("braking_moment", ge=0.0)
         check.real("axle_force")
+        check.real("lateral_force")
         check.real("ramp_time", ge=0.0)
 
 
@@ -448,12 +457,18 @@ class Model:
         kind: ``"nonlinear"`` (finite strain, the full F of Eq. (7)), ``"linear"`` (Eq. (8)
             literally: small strain in the global frame, F ~ I) or ``"linear-corotational"``
             (Eq. (8) in the frame of the rigid motion eta of Eq. (6), sigma(eta X, u)).
+        sides: 3D only: ``"free"`` (traction-free sides) or ``"plane-strain"`` (u_z = 0 on both
+            sides: lateral symmetry constraints under which a 3D slice is the 2D plane-strain
+            model).
     """
 
     kind: str = _unit("-")
+    sides: str = _unit("-")
 
     def __post_init__(self) -> None:
-        _Checker(self, "model").choice("kind", MODEL_KINDS)
+        check = _Checker(self, "model")
+        check.choice("kind", MODEL_KINDS)
+        check.choice("sides", ("free", "plane-strain"))
 
 
 @dataclass(frozen=True)
@@ -505,6 +520,11 @@ class Solver:
             does not solve (``linearised.FallbackSolver``); or the PETSc SNES types
             ``"newtontr"`` or ``"newtonls"`` (Newton, Jacobian assembled and factorised every
             iteration). The linear kinds always use the condensed one.
+        linear_solver: Linear solver of Newton's steps (``newtontr``, ``newtonls`` and the
+            condensed solver's fallback): ``"lu"`` (MUMPS) or ``"gamg"`` (GMRES with PETSc's
+            algebraic multigrid and the rigid-body near-nullspace, for large 3D meshes; see
+            README "3D and parallel scaling"). PETSc options ``-rolling_ksp_*``,
+            ``-rolling_pc_*`` override either.
         max_iterations: Maximum Newton iterations per step (-), >= 1.
         force_tolerance: Residual tolerance relative to the total weight (-), > 0.
         max_retries: Time-step halvings per step before giving up (-), >= 0.
@@ -513,6 +533,7 @@ class Solver:
     """
 
     snes_type: str = _unit("-")
+    linear_solver: str = _unit("-")
     max_iterations: int = _unit("-")
     force_tolerance: float = _unit("-")
     max_retries: int = _unit("-")
@@ -522,6 +543,7 @@ class Solver:
     def __post_init__(self) -> None:
         check = _Checker(self, "solver")
         check.choice("snes_type", ("newtontr", "newtonls", "condensed"))
+        check.choice("linear_solver", ("lu", "gamg"))
         check.integer("max_iterations", ge=1)
         check.real("force_tolerance", gt=0.0)
         check.integer("max_retries", ge=0)
@@ -591,6 +613,13 @@ class Scene:
                 self.time.settle_time,
                 f"must be >= loads.ramp_time ({_num(self.loads.ramp_time)})",
             )
+        if self.mesh.dim == 2:
+            if self.loads.lateral_force != 0.0:
+                _fail("loads.lateral_force", self.loads.lateral_force,
+                      "must be 0 in 2D (mesh.dim = 2); set mesh.dim = 3")
+            if self.model.sides != "free":
+                _fail("model.sides", self.model.sides,
+                      "must be 'free' in 2D (mesh.dim = 2), which is plane strain already")
         cx, cy = self.reference_centre
         for i, (x, y) in enumerate(self.output.probes):
             distance = math.hypot(x - cx, y - cy)

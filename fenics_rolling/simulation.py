@@ -31,6 +31,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import resource
 
 import numpy as np
 from mpi4py import MPI
@@ -107,11 +108,14 @@ class Simulation:
         self.problem = create_problem(scene, comm)
         p, sc = self.problem, scene
         loads = sc.loads
+        #: 1 in 2D (everything per metre of width), the tyre's width in 3D (totals)
+        self.width = sc.wheel.width if sc.mesh.dim == 3 else 1.0
         self.weight = (p.wheel_mass + loads.axle_mass) * loads.gravity + loads.axle_load
         self.force_scale = max(self.weight, abs(loads.moment) / sc.wheel.outer_radius,
                                loads.braking_moment / sc.wheel.outer_radius,
-                               abs(loads.axle_force),
-                               1e-6 * sc.material.young_modulus * sc.wheel.outer_radius)
+                               abs(loads.axle_force), abs(loads.lateral_force),
+                               1e-6 * sc.material.young_modulus * sc.wheel.outer_radius
+                               * self.width)
         self.solver = p.make_solver(sc.solver.force_tolerance * self.force_scale)
         self.settle_damping = self._settle_damping()
         self.scheme = sc.time.genalpha_parameters()
@@ -155,12 +159,13 @@ class Simulation:
         if self.weight <= 0.0:
             return 0.0
         R, rh = sc.wheel.outer_radius, sc.wheel.hub_radius
-        a = rigid_winkler_half_width(self.weight, R, sc.bedding.modulus)
+        # per unit width: the frequency of the 3D tyre is that of its section
+        a = rigid_winkler_half_width(self.weight / self.width, R, sc.bedding.modulus)
         k_bedding = 2.0 * sc.bedding.modulus * a
         e_plane = sc.material.young_modulus / (1.0 - sc.material.poisson_ratio**2)
         k_tyre = e_plane * 2.0 * a / (R - rh)
         k = 1.0 / (1.0 / k_bedding + 1.0 / k_tyre)
-        return 2.0 * math.sqrt(k / (self.problem.wheel_mass + sc.loads.axle_mass))
+        return 2.0 * math.sqrt(k * self.width / (self.problem.wheel_mass + sc.loads.axle_mass))
 
     def _adapt_settle_damping(self, sink: float) -> None:
         """c = 1.6 sqrt(W / (m delta)), from the static-deflection frequency sqrt(W / (m delta)).
@@ -188,8 +193,9 @@ class Simulation:
     def _omega(self) -> float:
         return -self.problem.rigid_body().omega_z
 
-    def load_levels(self, t: float, omega: float) -> tuple[float, float, float, float]:
-        """(F_G, F_Z, net moment, gravity) at time t; the braking moment uses ``omega``.
+    def load_levels(self, t: float, omega: float) -> tuple[float, float, float, float, float]:
+        """(F_G, F_Z, net moment, gravity, lateral force) at time t; the braking moment uses
+        ``omega``.
 
         B opposes the rotation: -B (2/pi) arctan(omega / omega_reg), evaluated with the rotation
         rate at the start of the step (explicit). Linearised about omega = 0 that is
@@ -210,7 +216,7 @@ class Simulation:
             moment -= drive_ramp * loads.braking_moment * (2.0 / math.pi) * math.atan(
                 omega / omega_reg)
         return (loads.axle_load * weight_ramp, loads.axle_force * drive_ramp, moment,
-                loads.gravity * weight_ramp)
+                loads.gravity * weight_ramp, loads.lateral_force * drive_ramp)
 
     # -- one step -----------------------------------------------------------------------------
     def _try_step(self, dt: float, omega: float):
@@ -402,6 +408,13 @@ class Simulation:
                                 + audit.viscous + audit.friction + audit.settle),
             "newton_iterations": iterations, "dt": dt, "retries": retries,
         }
+        if len(body.centre) == 3:
+            # lateral slip: the rigid motion's velocity along z at the contact point
+            # (z1, level, z3): v3 + (omega x r)_z with r = (0, -h, 0)
+            row.update({"z3": body.centre[2], "v3": body.velocity[2],
+                        "lateral_force": p.scalar("lateral_force"),
+                        "lateral_slip": body.velocity[2] - body.omega_x * height,
+                        "camber": body.camber, "yaw": body.yaw})
         return row
 
     def write_fields(self) -> None:
@@ -420,16 +433,17 @@ class Simulation:
         """Give the body the velocity field of a rigid motion about its mass centre.
 
         v(X) = velocity + omega_z e_z x (x - z) with omega_z = -omega (omega positive forward,
-        clockwise). The acceleration is left as is; the change of kinetic energy is booked as
-        external work (the push).
+        clockwise); in 3D v_z = 0. The acceleration is left as is; the change of kinetic energy
+        is booked as external work (the push).
         """
         p = self.problem
+        gdim = p.gdim
         kinetic_before = p.kinetic_energy()
         centre = p.rigid_body().centre
         coords = p.V.tabulate_dof_coordinates()[:, :2]
-        u = p.u_n.x.array.reshape(-1, 2)
-        r = coords + u - np.asarray(centre)
-        v = p.v_n.x.array.reshape(-1, 2)
+        u = p.u_n.x.array.reshape(-1, gdim)
+        r = coords + u[:, :2] - np.asarray(centre[:2])
+        v = p.v_n.x.array.reshape(-1, gdim)
         v[:, 0] = velocity[0] + omega * r[:, 1]
         v[:, 1] = velocity[1] - omega * r[:, 0]
         self.audit.external_work += p.kinetic_energy() - kinetic_before
@@ -609,6 +623,9 @@ class Simulation:
                 "wall_per_step": seconds["total"] / steps,
             },
             "profile": profile,
+            # peak resident memory of the largest rank (MB; Linux reports ru_maxrss in kB)
+            "max_rss_mb_per_rank": self.comm.allreduce(
+                resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.MAX),
             "final": {
                 "t": last.get("t"), "speed": last.get("v1"), "omega": last.get("omega"),
                 "slip_velocity": last.get("slip_velocity"),

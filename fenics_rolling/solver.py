@@ -1,22 +1,125 @@
 """One PETSc SNES per scene, options prefix ``rolling_``, MUMPS LU by default.
 
 The scene's solver type, tolerances and iteration limit are set on the SNES itself, and the
-scene-independent defaults (LU with MUMPS, the line search) go into the PETSc options database
-under the prefix where the user has not set them; then ``setFromOptions`` reads the user's
-options over both, so ``-rolling_snes_monitor``,
-``-rolling_snes_type newtonls -rolling_snes_linesearch_type bt`` and the like work from the
-command line (or ``PETSC_OPTIONS``). The solver never writes UFL.
+scene-independent defaults (the linear solver, the line search) go into the PETSc options
+database under the prefix where the user has not set them; then ``setFromOptions`` reads the
+user's options over both, so ``-rolling_snes_monitor``,
+``-rolling_snes_type newtonls -rolling_snes_linesearch_type bt``, ``-rolling_ksp_rtol 1e-10``
+and the like work from the command line (or ``PETSC_OPTIONS``). The solver never writes UFL.
+
+The linear solver of each Newton step (``NewtonSolver(linear_solver=...)``, see
+``LINEAR_SOLVERS``):
+
+- ``"lu"``: ``ksp preonly`` + MUMPS LU (the default), one factorisation per Jacobian;
+- ``"gamg"``: right-preconditioned GMRES (the Jacobian with friction is non-symmetric; the right
+  side makes ``ksp_rtol`` a bound on the true residual of the Newton equation) with aggregation
+  algebraic multigrid, which needs the rigid-body modes as the Jacobian's near-nullspace
+  (``rigid_body_modes``). Its set-up is redone for every Jacobian, like LU's factorisation.
+
+A linear solve that does not converge makes SNES stop with DIVERGED_LINEAR_SOLVE (a negative
+reason), which the caller treats as a failed step like any other divergence.
 """
 
 from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+from dolfinx import fem, la
 from petsc4py import PETSc
 
 from fenics_rolling import compat, profiling
 
 PREFIX = "rolling_"
+
+#: The defaults of the Newton steps' linear solvers, written under ``PREFIX`` where not set.
+#: GAMG, measured on a M + K of the 3D P2 wheel (a = 1/(beta dt^2), dt = 2e-3 s; 32k and 106k
+#: dofs, serial and 2 ranks): the Krylov tolerance 1e-8 of the true residual is Newton's forcing
+#: term (the nonlinear iterations stay those of LU); plain aggregation (``agg_nsmooths 0``) needs
+#: ~25 iterations against ~22 smoothed, but sets up 5-10x faster (P2 rows are dense, so the
+#: prolongator smoothing is the dearest part), and the set-up is paid every Newton iteration;
+#: it stays ahead up to dt = 0.2 s (82 against 40 iterations). The threshold (0 to 0.05) hardly
+#: matters. BoomerAMG (hypre, nodal coarsening) took 2-3x GAMG's time and is not offered.
+LINEAR_SOLVER_OPTIONS = {
+    "lu": {
+        "ksp_type": "preonly",
+        "pc_type": "lu",
+        "pc_factor_mat_solver_type": "mumps",
+    },
+    "gamg": {
+        "ksp_type": "gmres",
+        "ksp_pc_side": "right",
+        "ksp_gmres_restart": 100,
+        "ksp_rtol": 1e-8,
+        "ksp_max_it": 500,
+        "pc_type": "gamg",
+        "pc_gamg_type": "agg",
+        "pc_gamg_agg_nsmooths": 0,
+        "pc_gamg_threshold": 0.01,
+        "mg_levels_ksp_type": "chebyshev",
+        "mg_levels_pc_type": "jacobi",
+    },
+}
+#: The allowed values of ``linear_solver``.
+LINEAR_SOLVERS = tuple(LINEAR_SOLVER_OPTIONS)
+#: The linear solvers that need the rigid-body modes as the Jacobian's near-nullspace.
+NEEDS_NEAR_NULLSPACE = ("gamg",)
+
+# The defaults this module wrote into the (process-wide) options database, by key: a later
+# solver may overwrite its own module's default (a "gamg" scene after an "lu" one), never a
+# value the user set.
+_written: dict[str, str] = {}
+
+
+def _write_defaults(opts: PETSc.Options, defaults: dict) -> None:
+    """Write ``defaults`` under ``PREFIX`` where the user has not set the option."""
+    for key, value in defaults.items():
+        name = PREFIX + key
+        if opts.hasName(name) and _written.get(name) != opts.getString(name):
+            continue                    # the user's
+        opts[name] = value
+        _written[name] = opts.getString(name)
+
+
+def rigid_body_modes(V: fem.FunctionSpace) -> PETSc.NullSpace:
+    """The rigid-body modes of a vector Lagrange space, orthonormal, as a PETSc near-nullspace.
+
+    Translations along the axes and rotations about the axes through the mean dof point (3 in
+    2D, 6 in 3D), at the dof points: the kernel of the small-strain stiffness without Dirichlet
+    conditions where the space holds the affine fields (degree >= the mesh's geometric degree;
+    P1 on the quadratic wheel holds only the translations exactly, which is still the
+    near-nullspace GAMG needs). The vectors have the layout of ``compat.create_matrix``'s rows
+    (the owned nodes x block size). Collective.
+    """
+    comm = V.mesh.comm
+    gdim = V.mesh.geometry.dim
+    index_map, bs = V.dofmap.index_map, V.dofmap.index_map_bs
+    if bs != gdim or gdim not in (2, 3):
+        raise ValueError(f"rigid_body_modes: needs a vector space of block size = gdim in 2D or "
+                         f"3D, got block size {bs}, gdim {gdim}")
+    n = index_map.size_local
+    x = V.tabulate_dof_coordinates()[:n, :gdim]
+    n_global = comm.allreduce(n)
+    centre = comm.allreduce(x.sum(axis=0)) / n_global
+    x = x - centre
+    # (mode, node, component): translations, then rotations about the axes (in 2D about z)
+    modes = np.zeros((3 if gdim == 2 else 6, n, gdim))
+    for c in range(gdim):
+        modes[c, :, c] = 1.0
+    if gdim == 2:
+        modes[2, :, 0], modes[2, :, 1] = -x[:, 1], x[:, 0]
+    else:
+        for k, (i, j) in enumerate(((1, 2), (2, 0), (0, 1))):   # about x, y, z
+            modes[3 + k, :, i], modes[3 + k, :, j] = -x[:, j], x[:, i]
+    vectors = []
+    for mode in modes:
+        vec = PETSc.Vec().createMPI((n * bs, PETSc.DECIDE), bsize=bs, comm=comm)
+        vec.setArray(mode.reshape(-1))
+        vectors.append(vec)
+    # Gram-Schmidt twice: orthonormal to rounding also where the mesh is far from the origin
+    la.orthonormalize(vectors)
+    la.orthonormalize(vectors)
+    return PETSc.NullSpace().create(vectors=vectors, comm=comm)
 
 
 @dataclasses.dataclass
@@ -31,7 +134,19 @@ class NewtonSolver:
     """Newton on R(u) = 0 with the compiled residual and Jacobian of a ``RollingProblem``."""
 
     def __init__(self, comm, residual_form, jacobian_form, u, *, snes_type: str,
-                 max_iterations: int, atol: float, rtol: float = 1e-10):
+                 max_iterations: int, atol: float, rtol: float = 1e-10,
+                 linear_solver: str = "lu", near_nullspace: PETSc.NullSpace | None = None,
+                 bcs=(), constrain=None):
+        """``linear_solver``: one of ``LINEAR_SOLVERS``; ``near_nullspace``: set on the Jacobian
+        (for "gamg" the rigid-body modes of ``u``'s space when not given)."""
+        if linear_solver not in LINEAR_SOLVERS:
+            raise ValueError(f"solver.linear_solver = {linear_solver!r} is not one of "
+                             f"{', '.join(LINEAR_SOLVERS)}")
+        self.linear_solver = linear_solver
+        # homogeneous Dirichlet conditions: unit rows and columns in the Jacobian, and
+        # ``constrain(b)`` zeroes the residual there (RollingProblem.constrain)
+        self.bcs = list(bcs)
+        self.constrain = constrain
         self.u = u
         self.residual_form = residual_form
         self.jacobian_form = jacobian_form
@@ -40,21 +155,23 @@ class NewtonSolver:
         # into u for assembly and must not overwrite the iterate.
         self.x = compat.petsc_vector(u).copy()
         self.A = compat.create_matrix(jacobian_form)
-        self.factorisations = 0
+        self._own_nullspace = near_nullspace is None and linear_solver in NEEDS_NEAR_NULLSPACE
+        if self._own_nullspace:
+            near_nullspace = rigid_body_modes(u.function_space)
+        if near_nullspace is not None:
+            self.A.setNearNullSpace(near_nullspace)
+        self.near_nullspace = near_nullspace
+        self.factorisations = 0         # Jacobian factorisations, or preconditioner set-ups
+        self.linear_iterations = 0      # Krylov iterations over all solves (1 per LU solve)
         self.reasons: dict[int, int] = {}   # SNES converged/diverged reason -> count
         opts = PETSc.Options()
         # The same for every scene: written into the options database where not set there.
-        constant = {
+        _write_defaults(opts, {
             "snes_stol": 0.0,
             "snes_linesearch_type": "bt",
             "snes_divergence_tolerance": -1,
-            "ksp_type": "preonly",
-            "pc_type": "lu",
-            "pc_factor_mat_solver_type": "mumps",
-        }
-        for key, value in constant.items():
-            if not opts.hasName(PREFIX + key):
-                opts[PREFIX + key] = value
+        })
+        _write_defaults(opts, LINEAR_SOLVER_OPTIONS[linear_solver])
         snes = PETSc.SNES().create(comm)
         snes.setOptionsPrefix(PREFIX)
         # The scene's own values are set on this SNES, not in the (process-wide) database: a
@@ -76,13 +193,17 @@ class NewtonSolver:
         with profiling.timer("residual assembly"):
             self._set_state(x)
             compat.assemble_vector_into(b, self.residual_form)
+            if self.constrain is not None:
+                self.constrain(b)
 
     def _jacobian(self, snes, x, A, P) -> None:
         with profiling.timer("jacobian assembly"):
             self._set_state(x)
-            compat.assemble_matrix_into(A, self.jacobian_form)
+            compat.assemble_matrix_into(A, self.jacobian_form, self.bcs)
         # Factorise here, so that the profile tells the factorisation from the solves; the
-        # KSP's own set-up then finds the operator unchanged and keeps the factor.
+        # KSP's own set-up then finds the operator unchanged and keeps the factor. With an
+        # iterative linear solver the "factorisation" is the preconditioner's set-up (the AMG
+        # hierarchy of the new Jacobian).
         with profiling.timer("factorisation"):
             ksp = snes.getKSP()
             ksp.setOperators(A, P)
@@ -97,6 +218,7 @@ class NewtonSolver:
         """
         compat.petsc_vector(self.u).copy(self.x)
         self.snes.solve(None, self.x)
+        self.linear_iterations += self.snes.getLinearSolveIterations()
         self._set_state(self.x)
         reason = self.snes.getConvergedReason()
         self.reasons[reason] = self.reasons.get(reason, 0) + 1
@@ -110,6 +232,8 @@ class NewtonSolver:
 
     def destroy(self) -> None:
         self.snes.destroy()
+        if self._own_nullspace:
+            self.near_nullspace.destroy()
         self.A.destroy()
         self.b.destroy()
         self.x.destroy()

@@ -137,13 +137,18 @@ def test_overrides_apply_after_file_and_in_order(tmp_path: Path) -> None:
 
 BAD_FILES = [
     ("[wheel]\nradius = 0.3\n", "unknown key 'wheel.radius' (allowed: hub_radius, initial_gap, "
-     "outer_radius)"),
+     "outer_radius, width)"),
     ("[foo]\nx = 1\n", "unknown section 'foo' (allowed: "),
     ("wheel = 3\n", "wheel = 3: must be a table"),
     ('[mesh]\ndegree = "two"\n', "mesh.degree = 'two': must be an integer"),
     ("[mesh]\ndegree = 2.0\n", "mesh.degree = 2.0: must be an integer"),
     ("[mesh]\ndegree = 3\n", "mesh.degree = 3: must be one of 1, 2"),
-    ("[mesh]\ndim = 3\n", "mesh.dim = 3: must be 2 (3D is not implemented yet)"),
+    ("[mesh]\ndim = 4\n", "mesh.dim = 4: must be one of 2, 3"),
+    ("[wheel]\nwidth = 0.0\n", "wheel.width = 0.0: must be > 0"),
+    ("[loads]\nlateral_force = 10.0\n", "loads.lateral_force = 10.0: must be 0 in 2D"),
+    ('[model]\nsides = "plane-strain"\n', "model.sides = 'plane-strain': must be 'free' in 2D"),
+    ('[model]\nsides = "fixed"\n', "model.sides = 'fixed': must be one of"),
+    ('[solver]\nlinear_solver = "cg"\n', "solver.linear_solver = 'cg': must be one of"),
     ("[mesh]\nsize = 0.1\n", "mesh.size = 0.1: must be <= (wheel.outer_radius"),
     ("[wheel]\nhub_radius = 0.3\n", "wheel.hub_radius = 0.3: must be < wheel.outer_radius"),
     ("[wheel]\nouter_radius = [0.3]\n", "wheel.outer_radius = [0.3]: must be a number"),

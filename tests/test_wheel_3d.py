@@ -1,0 +1,176 @@
+"""The 3D wheel (``mesh.dim = 3``): static equilibrium, the plane-strain limit, lateral friction.
+
+The 3D scenes are the default wheel as a tyre of width w with the 2D scene's loads times w
+(3D loads are totals), on a coarse mesh (element size 0.06 m, 0.03 m at the tread; 5-7k P2
+dofs), so that each test takes seconds.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from fenics_rolling.scene import load_scene
+from fenics_rolling.simulation import Simulation
+
+COARSE_3D = ["mesh.dim=3", "mesh.size=0.06", "mesh.tread_size=0.03", "output.probes=[]",
+             "output.fields=false"]
+
+
+def scaled_loads(width: float, moment: float = 1450.0, axle_force: float = -4700.0):
+    """The 2D scene's per-width loads as the totals of a tyre of ``width``."""
+    return [f"wheel.width={width}", f"loads.axle_load={3000.0 * width}",
+            f"loads.moment={moment * width}", f"loads.axle_force={axle_force * width}"]
+
+
+def simulation(*overrides: str) -> Simulation:
+    return Simulation(load_scene(None, list(overrides)), MPI.COMM_WORLD)
+
+
+@pytest.mark.mpi
+def test_settled_3d_wheel_carries_its_weight():
+    """After the settle, the integrated bedding force equals the weight to 1e-3 (the issue's
+    tolerance; the settle's own at-rest test uses the same bound, and the creeping patch's
+    drag on the settle damping is ~1e-4 W). The weight is the discrete tyre's: its mass
+    matches rho pi (R^2 - r_h^2) w to 1e-3 on this P2 mesh (curved cells; the geometry test
+    has 1e-4 on a finer one). A symmetric wheel gets no lateral force: below 1e-3 W (the
+    unstructured mesh is not mirror-symmetric in z; measured 3e-4 W)."""
+    width = 0.1
+    sim = simulation(*COARSE_3D, *scaled_loads(width), "time.settle_time=0.15",
+                     "loads.ramp_time=0.05")
+    sc = sim.scene
+    exact = sc.material.density * math.pi * (sc.wheel.outer_radius**2
+                                             - sc.wheel.hub_radius**2) * width
+    assert sim.problem.wheel_mass == pytest.approx(exact, rel=1e-3)
+    sim.settle()
+    row = sim.rows[-1]
+    assert sim.at_rest()
+    assert row["normal_force"] == pytest.approx(sim.weight, rel=1e-3)
+    assert abs(row["lateral_force"]) < 1e-3 * sim.weight
+    # it sank onto the bedding by about the 2D section's sink (a few mm), centred in z
+    assert 1e-3 < sc.reference_centre[1] - row["z2"] < 2e-2
+    assert abs(row["z3"]) < 1e-6
+
+
+@pytest.mark.mpi
+def test_plane_strain_slice_reproduces_the_2d_model():
+    """A 3D slice with u_z = 0 on both sides (``model.sides = "plane-strain"``) is the 2D
+    plane-strain model: settle, then a moment that rolls the wheel (sticking patch).
+
+    Tolerance: the two differ by the discretisation (tetrahedra of the 3D mesh against the
+    2D triangles, same element sizes). The 2D model's own mesh error on this scene, measured
+    as the difference to the 2D mesh halved, is 2e-4 R on the sink and 0.2-0.35 % on v1, omega
+    and alpha at the end of the drive; the 3D slice was within 5e-5 R and 0.3 % of the 2D run.
+    The bounds, 5e-4 R and 1 %, leave a factor 3 on that while a missing width factor or a
+    wrong 3D moment or friction term would be off by far more."""
+    width = 0.05
+    common = ["time.settle_time=0.1", "time.drive_time=0.1", "loads.ramp_time=0.04",
+              "loads.axle_force=0.0", "mesh.size=0.06", "mesh.tread_size=0.03",
+              "output.probes=[]", "output.fields=false"]
+    flat = simulation(*common, "loads.moment=300.0")
+    slab = simulation(*common, "mesh.dim=3", "model.sides=plane-strain",
+                      *scaled_loads(width, moment=300.0, axle_force=0.0))
+    for sim in (flat, slab):
+        sim.run()
+    a, b = flat.rows, slab.rows
+    assert len(a) == len(b)
+    R = flat.scene.wheel.outer_radius
+    z2 = np.array([[r["z2"] for r in rows] for rows in (a, b)])
+    assert np.max(np.abs(z2[1] - z2[0])) < 5e-4 * R
+    for name in ("v1", "omega", "alpha"):
+        x, y = np.array([r[name] for r in a]), np.array([r[name] for r in b])
+        assert abs(y[-1] - x[-1]) < 1e-2 * abs(x[-1]), name
+    # forces per width; the bedding force once settled
+    assert b[-1]["normal_force"] / width == pytest.approx(a[-1]["normal_force"], rel=1e-2)
+    # no lateral motion under the constraint but the interior's z-motion, a discretisation
+    # artefact of the mesh not being mirror-symmetric in z (measured 2e-6 of v1)
+    assert abs(b[-1]["v3"]) < 1e-4 * abs(b[-1]["v1"])
+    assert abs(b[-1]["lateral_slip"]) < 1e-4 * abs(b[-1]["v1"])
+
+
+@pytest.mark.mpi
+def test_spinning_wheel_pushed_sideways_obeys_the_vector_friction_law():
+    """Eq. (9) with s a vector: a wheel spun by a large moment (its patch slides, |s| ~ 1 m/s
+    >> nu) and pushed sideways by a lateral axle force F_L = 0.05 W gets a friction force of
+    magnitude kappa F_N (to 2 nu / (pi |s|) ~ 1e-4; bound 1e-3), opposite to the slip: the
+    ratio F_lat / F_T of its components, averaged over the last 0.03 s, equals lateral_slip /
+    slip of the rigid motion (to 3 %: the patch's points do not all slip in quite the centre's
+    direction, the wheel tilts a little; measured 1 %, step to step 3 %), and the centre accelerates sideways by (F_L + F_lat) / m (momentum
+    balance, 1 %; measured 0.02 %). kappa = 0.1 and a wide tyre keep the friction's tipping
+    moment kappa F_N h well below the bedding's roll stiffness (a narrow tyre pushed harder
+    capsizes, as it should)."""
+    width = 0.2
+    sim = simulation(*COARSE_3D, *scaled_loads(width, moment=1450.0, axle_force=0.0),
+                     "time.settle_time=0.15", "loads.ramp_time=0.02",
+                     "friction.coefficient=0.1", f"loads.lateral_force={0.05 * sim_weight(width)}",
+                     "time.drive_time=0.06")
+    sim.run()
+    sc = sim.scene
+    late = [r for r in sim.rows if r["t"] >= sim.end_time - 0.03]
+    kappa = sc.friction.coefficient
+    for r in late:
+        assert math.hypot(r["tangential_force"], r["lateral_force"]) == pytest.approx(
+            kappa * r["normal_force"], rel=1e-3)
+        assert r["slip_velocity"] < -0.5 and r["lateral_slip"] > 0.0
+    mean = {k: np.mean([r[k] for r in late]) for k in late[0] if k != "phase"}
+    assert mean["lateral_force"] / mean["tangential_force"] == pytest.approx(
+        mean["lateral_slip"] / mean["slip_velocity"], rel=3e-2)
+    t = np.array([r["t"] for r in late])
+    acceleration = np.polyfit(t, [r["v3"] for r in late], 1)[0]
+    force = sc.loads.lateral_force + mean["lateral_force"]
+    assert acceleration == pytest.approx(force / (sim.problem.wheel_mass + sc.loads.axle_mass),
+                                         rel=1e-2)
+
+
+def sim_weight(width: float) -> float:
+    """Weight of the tyre of the default material and wheel with the scaled axle load (N)."""
+    scene = load_scene(None, [f"wheel.width={width}"])
+    w, m = scene.wheel, scene.material
+    return (m.density * math.pi * (w.outer_radius**2 - w.hub_radius**2) * width
+            * scene.loads.gravity + 3000.0 * width)
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own processes")
+def test_3d_mpirun_two_ranks_reproduces_serial(tmp_path):
+    """The 3D time series (settle, then a drive with a lateral force) on 2 ranks equals the
+    serial one. Tolerance 1e-6 of each column's scale (the lateral columns: of the normal
+    force's and of the speed's), as in the 2D test (test_cli): partitioning changes only
+    round-off, which the tight Newton tolerance (1e-9 of the weight) keeps near 1e-8."""
+    import csv
+    import subprocess
+    import sys
+
+    from conftest import SUBPROCESS_ENV
+
+    scene = COARSE_3D + scaled_loads(0.1) + [
+        "time.settle_time=0.06", "loads.ramp_time=0.03", "time.drive_time=0.03",
+        "loads.lateral_force=20.0", "solver.force_tolerance=1e-9"]
+    sets = [a for o in scene for a in ("--set", o)]
+    cli = [sys.executable, "-m", "fenics_rolling", "run", "--quiet"]
+    for name, prefix in (("serial", []), ("mpi", ["mpirun", "-n", "2"])):
+        result = subprocess.run(prefix + cli + ["--out", str(tmp_path / name), *sets],
+                                capture_output=True, text=True, env=SUBPROCESS_ENV,
+                                timeout=900)
+        assert result.returncode == 0, result.stderr[-3000:]
+
+    def load(name):
+        with open(tmp_path / name / "timeseries.csv") as f:
+            return list(csv.DictReader(f))
+
+    a, b = load("serial"), load("mpi")
+    assert len(a) == len(b) > 10
+
+    def series(rows, column):
+        return np.array([float(r[column]) for r in rows])
+
+    force = np.max(np.abs(series(a, "normal_force")))
+    speed = max(np.max(np.abs(series(a, "v1"))), 1e-30)
+    scales = {"lateral_force": force, "tangential_force": force, "v3": speed,
+              "lateral_slip": speed, "z3": 1e-3}
+    for column in ("z1", "z2", "z3", "alpha", "v1", "v3", "omega", "slip_velocity",
+                   "lateral_slip", "normal_force", "tangential_force", "lateral_force",
+                   "strain_energy", "energy_residual"):
+        x, y = series(a, column), series(b, column)
+        scale = scales.get(column, max(np.max(np.abs(x)), 1e-30))
+        assert np.max(np.abs(x - y)) <= 1e-6 * scale, column
