@@ -43,7 +43,7 @@ from petsc4py import PETSc
 
 from fenics_rolling import compat, profiling
 from fenics_rolling.problem import RollingProblem
-from fenics_rolling.scene import Scene
+from fenics_rolling.scene import Scene, nonlinear_solver
 from fenics_rolling.solver import NewtonSolver, SolveResult
 
 
@@ -51,7 +51,7 @@ def create_problem(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD) -> RollingProb
     """The problem of the scene's ``model.kind`` (and, for "nonlinear", its solver)."""
     if scene.model.kind != "nonlinear":
         return LinearisedProblem(scene, comm)
-    if scene.solver.snes_type == "condensed":
+    if nonlinear_solver(scene) == "condensed":
         return StoredTangentProblem(scene, comm)
     return RollingProblem(scene, comm)
 

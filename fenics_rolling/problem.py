@@ -20,6 +20,7 @@ from dolfinx import fem
 from mpi4py import MPI
 
 from fenics_rolling import compat, contact, forms, geometry, kinematics, materials, profiling
+from fenics_rolling import scene as scene_module
 from fenics_rolling.scene import Scene
 from fenics_rolling.solver import NewtonSolver
 
@@ -185,12 +186,13 @@ class RollingProblem:
         sc = self.scene.solver
         return NewtonSolver(self.comm, self.residual_form, self.jacobian_form, self.u,
                             snes_type=snes_type, max_iterations=sc.max_iterations, atol=atol,
-                            linear_solver=sc.linear_solver, bcs=self.bcs,
+                            linear_solver=scene_module.linear_solver(self.scene, self.num_dofs),
+                            bcs=self.bcs,
                             constrain=self.constrain)
 
     def make_solver(self, atol: float):
         """The nonlinear solver of this model: PETSc SNES (Newton) with the exact Jacobian."""
-        return self.newton_solver(self.scene.solver.snes_type, atol)
+        return self.newton_solver(scene_module.nonlinear_solver(self.scene), atol)
 
     # -- diagnostics --------------------------------------------------------------------------
     def _build_diagnostics(self) -> None:

@@ -513,7 +513,10 @@ class Solver:
     """Nonlinear solver settings.
 
     Attributes:
-        snes_type: The nonlinear kind's solver: ``"condensed"`` (the default), the linear
+        snes_type: The nonlinear kind's solver: ``"auto"`` (the default: ``"condensed"`` in
+            2D, ``"newtontr"`` in 3D, where the condensed solver's stored factor and tread
+            compliance cost more than Newton with AMG; README "Solvers for 3D"),
+            ``"condensed"``, the linear
             kinds' condensed Newton on the nonlinear residual (its tangent is the stored
             corotational linear one plus the exact contact block; see
             ``linearised.CondensedNewton``), with exact Newton (``newtontr``) for a step it
@@ -521,7 +524,9 @@ class Solver:
             ``"newtontr"`` or ``"newtonls"`` (Newton, Jacobian assembled and factorised every
             iteration). The linear kinds always use the condensed one.
         linear_solver: Linear solver of Newton's steps (``newtontr``, ``newtonls`` and the
-            condensed solver's fallback): ``"lu"`` (MUMPS) or ``"gamg"`` (GMRES with PETSc's
+            condensed solver's fallback): ``"auto"`` (the default: ``"gamg"`` for a 3D mesh of
+            at least ``GAMG_FROM_DOFS`` dofs, else ``"lu"``), ``"lu"`` (MUMPS) or ``"gamg"``
+            (GMRES with PETSc's
             algebraic multigrid and the rigid-body near-nullspace, for large 3D meshes; see
             README "3D and parallel scaling"). PETSc options ``-rolling_ksp_*``,
             ``-rolling_pc_*`` override either.
@@ -542,13 +547,35 @@ class Solver:
 
     def __post_init__(self) -> None:
         check = _Checker(self, "solver")
-        check.choice("snes_type", ("newtontr", "newtonls", "condensed"))
-        check.choice("linear_solver", ("lu", "gamg"))
+        check.choice("snes_type", ("auto", "newtontr", "newtonls", "condensed"))
+        check.choice("linear_solver", ("auto", "lu", "gamg"))
         check.integer("max_iterations", ge=1)
         check.real("force_tolerance", gt=0.0)
         check.integer("max_retries", ge=0)
         check.integer("quadrature_degree", ge=1)
         check.integer("contact_quadrature_degree", ge=1)
+
+
+#: solver.linear_solver = "auto" takes GAMG from this many dofs on (3D): at 32k dofs a Newton
+#: step with it took 1.9 s against MUMPS' 4.6 s serially, 1.1 s against 3.0 s on 2 ranks
+#: (benchmarks/bench_3d_scaling.py); on the 7k-dof test meshes MUMPS is faster.
+GAMG_FROM_DOFS = 20_000
+
+
+def nonlinear_solver(scene: "Scene") -> str:
+    """The nonlinear kind's solver with "auto" resolved: condensed in 2D, newtontr in 3D."""
+    kind = scene.solver.snes_type
+    if kind != "auto":
+        return kind
+    return "condensed" if scene.mesh.dim == 2 else "newtontr"
+
+
+def linear_solver(scene: "Scene", dofs: int) -> str:
+    """Newton's linear solver with "auto" resolved for a mesh of ``dofs`` dofs."""
+    kind = scene.solver.linear_solver
+    if kind != "auto":
+        return kind
+    return "gamg" if scene.mesh.dim == 3 and dofs >= GAMG_FROM_DOFS else "lu"
 
 
 #: Section name -> dataclass, in file order.

@@ -41,8 +41,24 @@ def test_default_scene_loads() -> None:
     assert scene.model.kind == "nonlinear"
     assert scene.output.probes == ((0.0, 0.0), (0.0, 0.02), (0.3, 0.3))
     assert scene.output.fields is True
-    assert scene.solver.snes_type == "condensed"
+    assert scene.solver.snes_type == "auto"
     assert scene.reference_centre == (0.0, 0.3)
+
+
+def test_auto_solvers_resolve_by_dimension_and_size() -> None:
+    """solver.snes_type/linear_solver = "auto": the condensed solver in 2D, Newton in 3D, with
+    GAMG from GAMG_FROM_DOFS dofs on in 3D; an explicit choice is kept."""
+    from fenics_rolling.scene import GAMG_FROM_DOFS, linear_solver, nonlinear_solver
+
+    flat, solid = load_scene(None), load_scene(None, ["mesh.dim=3"])
+    assert nonlinear_solver(flat) == "condensed" and nonlinear_solver(solid) == "newtontr"
+    assert linear_solver(flat, 10 * GAMG_FROM_DOFS) == "lu"
+    assert linear_solver(solid, GAMG_FROM_DOFS - 1) == "lu"
+    assert linear_solver(solid, GAMG_FROM_DOFS) == "gamg"
+    chosen = load_scene(None, ["mesh.dim=3", "solver.snes_type=condensed",
+                               "solver.linear_solver=lu"])
+    assert nonlinear_solver(chosen) == "condensed"
+    assert linear_solver(chosen, 10 * GAMG_FROM_DOFS) == "lu"
 
 
 def test_default_toml_is_complete_and_commented() -> None:
