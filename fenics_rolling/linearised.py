@@ -555,9 +555,9 @@ class CondensedNewton:
     #: from step to step. The mismatch adds about as much to the contraction per iteration.
     TANGENT_TOLERANCE = 0.02
     MAX_BACKTRACKS = 6
-    #: The tread's columns of A^-1 (owned rows) are kept when they take at most this many bytes
-    #: on a rank (8 bytes x owned dofs x tread dofs: 63 MB on the default 2D wheel serially);
-    #: they save the second solve of each iteration.
+    #: The computed tread columns of A^-1 (owned rows) are kept while they take at most this
+    #: many bytes on a rank (8 bytes x owned dofs x columns computed: all of the default 2D
+    #: wheel's tread, 63 MB serially); they save the second solve of each iteration.
     MAX_COLUMN_BYTES = 256 * 2**20
     #: Corrections kept for the Anderson acceleration (PETSc option -rolling_anderson_depth; 0
     #: turns it off).
