@@ -268,7 +268,11 @@ class RollingProblem:
         self._M_body = self._matrix(mass)
         self._M_total = self._matrix(mass + lm * ufl.inner(trial, phi) * ds_lm)
         self._C_cross = self._matrix(rho * kinematics.cross_2d(trial, phi) * m.dx)
+        # the in-plane mass, for the polar inertia about the axle: the body's in 2D
+        self._M_plane = self._M_body
         if gdim == 3:
+            self._M_plane = self._matrix(rho * ufl.inner(ufl.as_vector((trial[0], trial[1])),
+                                                         phi_xy) * m.dx)
             self._C_cross_x = self._matrix(rho * (trial[1] * phi[2] - trial[2] * phi[1]) * m.dx)
             self._C_cross_y = self._matrix(rho * (trial[2] * phi[0] - trial[0] * phi[2]) * m.dx)
         self._work = self._M_body.createVecRight()
@@ -321,10 +325,9 @@ class RollingProblem:
         s = self._dot("sin", u)
         ang_mom = (self._dot("sin", v) + self._quadratic(self._C_cross, u, v)
                    - mass * (ubar[0] * vbar[1] - ubar[1] * vbar[0]))
-        # |x - z|^2 in the plane; in 3D M_body also holds u_z^2, taken out with the z cross
-        # terms being small: the polar inertia is used for omega_z only (error O(u_z^2 / R^2))
+        # int rho |(x - z)_xy|^2, the polar inertia about the axle through the centre
         polar = (self._inertia0 + 2.0 * self._dot("cos", u)
-                 + self._quadratic(self._M_body, u, u) - mass * (ubar[0]**2 + ubar[1]**2))
+                 + self._quadratic(self._M_plane, u, u) - mass * (ubar[0]**2 + ubar[1]**2))
         body = RigidBody(centre, vbar, math.atan2(s, c), ang_mom / polar, ang_mom, polar)
         if self.gdim == 3:
             body.omega_x, body.omega_y = (

@@ -174,3 +174,47 @@ def test_3d_mpirun_two_ranks_reproduces_serial(tmp_path):
         x, y = series(a, column), series(b, column)
         scale = scales.get(column, max(np.max(np.abs(x)), 1e-30))
         assert np.max(np.abs(x - y)) <= 1e-6 * scale, column
+
+
+def rotation_matrix(axis: int, angle: float) -> np.ndarray:
+    """Counter-clockwise rotation by ``angle`` about the coordinate axis ``axis``."""
+    i, j = (axis + 1) % 3, (axis + 2) % 3
+    D = np.eye(3)
+    D[i, i] = D[j, j] = math.cos(angle)
+    D[i, j], D[j, i] = -math.sin(angle), math.sin(angle)
+    return D
+
+
+@pytest.mark.mpi
+def test_rigid_body_quantities_of_a_rigid_3d_motion():
+    """Eq. (6)'s averages recover a rigid motion given to the mesh exactly (1e-9: P2 holds a
+    rigid motion exactly and the averages are integrals): the centre, the
+    angle and rate about the axle of a wheel also shifted along the axle, the velocity, and
+    the axle's tilt (camber for a rotation about x, yaw about y); no spurious tilt rates."""
+    sim = simulation(*COARSE_3D, "wheel.width=0.1")
+    p = sim.problem
+    X = p.V.tabulate_dof_coordinates()
+    Xc = np.array(p.mass_centre)
+    shift, velocity, alpha, omega = np.array([0.01, -0.005, 0.05]), np.array([0.2, 0.0, 0.1]), \
+        0.3, 1.7
+
+    def move(D, rate=0.0):
+        x = (X - Xc) @ D.T + Xc + shift
+        p.u_n.x.array[:] = (x - X).ravel()
+        r = x - (Xc + shift)
+        v = velocity + rate * np.column_stack((-r[:, 1], r[:, 0], np.zeros(len(r))))
+        p.v_n.x.array[:] = v.ravel()
+        return p.rigid_body()
+
+    body = move(rotation_matrix(2, alpha), omega)
+    assert np.allclose(body.centre, Xc + shift, rtol=0, atol=1e-9)
+    assert np.allclose(body.velocity, velocity, rtol=0, atol=1e-9)
+    assert body.angle_wrapped == pytest.approx(alpha, abs=1e-9)
+    assert body.omega_z == pytest.approx(omega, rel=1e-9)
+    # omega_x = L_x / I_xx leaves out the products of inertia, which the unstructured mesh has
+    # at ~1e-9 of I_zz (measured omega_x = 3e-9 omega)
+    assert abs(body.omega_x) < 1e-6 * omega and abs(body.omega_y) < 1e-6 * omega
+    assert abs(body.camber) < 1e-9 and abs(body.yaw) < 1e-9
+    tilt = 0.02
+    assert move(rotation_matrix(0, tilt)).camber == pytest.approx(-tilt, abs=1e-9)
+    assert move(rotation_matrix(1, tilt)).yaw == pytest.approx(tilt, abs=1e-9)
