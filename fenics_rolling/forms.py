@@ -63,8 +63,7 @@ class SceneParameters:
     def create(cls, msh, scene, centre) -> "SceneParameters":
         mat, fr = scene.material, scene.friction
         hub = scene.wheel.hub_radius
-        gdim = msh.geometry.dim
-        width = scene.wheel.width if gdim == 3 else 1.0
+        gdim, width = msh.geometry.dim, scene.width
         # (hub_length, hub_area): the hub boundary's measure and what it encloses, in 3D its
         # area and volume; measured on the mesh by RollingProblem._measure_hub.
         values = (mat.lame_lambda, mat.lame_mu, mat.density, mat.retardation_time,

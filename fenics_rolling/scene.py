@@ -665,6 +665,12 @@ class Scene:
                 )
 
     @property
+    def width(self) -> float:
+        """The width that forces and masses are counted over (m): 1 in 2D, where they are per
+        metre of width, and ``wheel.width`` in 3D, where they are totals."""
+        return self.wheel.width if self.mesh.dim == 3 else 1.0
+
+    @property
     def reference_centre(self) -> tuple[float, float]:
         """Centre of the undeformed wheel at t = 0 (m): ``(0, level + outer_radius + gap)``."""
         return (

@@ -108,8 +108,7 @@ class Simulation:
         self.problem = create_problem(scene, comm)
         p, sc = self.problem, scene
         loads = sc.loads
-        #: 1 in 2D (everything per metre of width), the tyre's width in 3D (totals)
-        self.width = sc.wheel.width if sc.mesh.dim == 3 else 1.0
+        self.width = sc.width        # 1 in 2D (per metre of width), the tyre's in 3D
         self.weight = (p.wheel_mass + loads.axle_mass) * loads.gravity + loads.axle_load
         self.force_scale = max(self.weight, abs(loads.moment) / sc.wheel.outer_radius,
                                loads.braking_moment / sc.wheel.outer_radius,
@@ -446,6 +445,7 @@ class Simulation:
         v = p.v_n.x.array.reshape(-1, gdim)
         v[:, 0] = velocity[0] + omega * r[:, 1]
         v[:, 1] = velocity[1] - omega * r[:, 0]
+        v[:, 2:] = 0.0
         self.audit.external_work += p.kinetic_energy() - kinetic_before
 
     def _set_validity_angle(self) -> None:

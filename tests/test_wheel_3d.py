@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from fenics_rolling.scene import load_scene
+from fenics_rolling.scene import MODEL_KINDS, load_scene
 from fenics_rolling.simulation import Simulation
 
 COARSE_3D = ["mesh.dim=3", "mesh.size=0.06", "mesh.tread_size=0.03", "output.probes=[]",
@@ -29,16 +29,18 @@ def simulation(*overrides: str) -> Simulation:
 
 
 @pytest.mark.mpi
-def test_settled_3d_wheel_carries_its_weight():
+@pytest.mark.parametrize("kind", MODEL_KINDS)
+def test_settled_3d_wheel_carries_its_weight(kind):
     """After the settle, the integrated bedding force equals the weight to 1e-3 (the issue's
     tolerance; the settle's own at-rest test uses the same bound, and the creeping patch's
     drag on the settle damping is ~1e-4 W). The weight is the discrete tyre's: its mass
     matches rho pi (R^2 - r_h^2) w to 1e-3 on this P2 mesh (curved cells; the geometry test
     has 1e-4 on a finer one). A symmetric wheel gets no lateral force: below 1e-3 W (the
-    unstructured mesh is not mirror-symmetric in z; measured 3e-4 W)."""
+    unstructured mesh is not mirror-symmetric in z; measured 3e-4 W). For every model kind
+    (the linearised ones turn their frame about the axle)."""
     width = 0.1
     sim = simulation(*COARSE_3D, *scaled_loads(width), "time.settle_time=0.15",
-                     "loads.ramp_time=0.05")
+                     "loads.ramp_time=0.05", f"model.kind={kind}")
     sc = sim.scene
     exact = sc.material.density * math.pi * (sc.wheel.outer_radius**2
                                              - sc.wheel.hub_radius**2) * width
