@@ -18,9 +18,9 @@ the set-up (mesh, JIT, first factorisation) and the largest rank's peak memory. 
 sizes it fits t ~ N^p per solver and projects a 1M-dof wheel's time per step and memory.
 
 Writes ``benchmarks/output/scaling_3d.json``, ``scaling_3d.md`` (the README's table) and
-``scaling_3d.png``. Usage::
+``scaling_3d.png`` (other ``--meshes``: ``scaling_3d_<meshes>.*``). Usage::
 
-    .venv/bin/python benchmarks/bench_3d_scaling.py [--steps 6] [--quick]
+    .venv/bin/python benchmarks/bench_3d_scaling.py [--steps 6] [--quick] [--meshes coarse 32k]
 
 ``--quick`` runs the small mesh only (a few minutes); the default takes about half an hour on
 2 cores.
@@ -49,7 +49,9 @@ SOLVERS = {
     "newton-gamg": ["solver.snes_type=newtontr", "solver.linear_solver=gamg"],
 }
 #: mesh name -> (size, tread_size) of a 0.2 m tyre
-MESHES = {"32k": (0.04, 0.02), "106k": (0.025, 0.0125)}
+MESHES = {"coarse": (0.06, 0.03), "32k": (0.04, 0.02), "106k": (0.025, 0.0125)}
+#: the meshes of the default run (``--meshes`` picks others; ``coarse`` is the tests' size)
+DEFAULT_MESHES = ("32k", "106k")
 WIDTH = 0.2
 
 
@@ -142,7 +144,7 @@ def project(results: list[dict], dofs: float = 1e6) -> dict:
     return out
 
 
-def write_report(results: list[dict], projection: dict) -> None:
+def write_report(results: list[dict], projection: dict, stem: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -170,7 +172,7 @@ def write_report(results: list[dict], projection: dict) -> None:
     for key, v in projection.items():
         lines.append(f"| {key} | {v['time_exponent']:.2f} | {v['seconds_per_step']:.1f} | "
                      f"{v['memory_exponent']:.2f} | {v['max_rss_mb_per_rank'] / 1024:.1f} |")
-    (OUT / "scaling_3d.md").write_text("\n".join(lines) + "\n")
+    (OUT / f"{stem}.md").write_text("\n".join(lines) + "\n")
 
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
     for solver, marker in zip(SOLVERS, "osd"):
@@ -185,13 +187,14 @@ def write_report(results: list[dict], projection: dict) -> None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize="small")
     fig.tight_layout()
-    fig.savefig(OUT / "scaling_3d.png", dpi=120)
+    fig.savefig(OUT / f"{stem}.png", dpi=120)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=6)
-    parser.add_argument("--quick", action="store_true", help="the small mesh only")
+    parser.add_argument("--quick", action="store_true", help="the 32k mesh only")
+    parser.add_argument("--meshes", nargs="*", default=list(DEFAULT_MESHES), choices=MESHES)
     parser.add_argument("--solvers", nargs="*", default=list(SOLVERS))
     parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--solver", help=argparse.SUPPRESS)
@@ -204,8 +207,10 @@ def main() -> None:
         return
     OUT.mkdir(exist_ok=True)
     folder = OUT / "scaling_3d"
+    stem = "scaling_3d" if args.meshes == list(DEFAULT_MESHES) and not args.quick else \
+        "scaling_3d_" + "_".join(["32k"] if args.quick else args.meshes)
     folder.mkdir(exist_ok=True)
-    meshes = ["32k"] if args.quick else list(MESHES)
+    meshes = ["32k"] if args.quick else args.meshes
     results = []
     for mesh in meshes:
         for solver in args.solvers:
@@ -217,11 +222,11 @@ def main() -> None:
                 if result.get("status") != "completed":
                     print(result.get("stderr", ""), file=sys.stderr)
     projection = project(results)
-    (OUT / "scaling_3d.json").write_text(json.dumps({"results": results,
-                                                     "projection_1M": projection},
-                                                    indent=2) + "\n")
-    write_report(results, projection)
-    print((OUT / "scaling_3d.md").read_text())
+    (OUT / f"{stem}.json").write_text(json.dumps({"results": results,
+                                                  "projection_1M": projection},
+                                                 indent=2) + "\n")
+    write_report(results, projection, stem)
+    print((OUT / f"{stem}.md").read_text())
 
 
 if __name__ == "__main__":

@@ -526,9 +526,8 @@ class Solver:
         linear_solver: Linear solver of Newton's steps (``newtontr``, ``newtonls`` and the
             condensed solver's fallback): ``"auto"`` (the default: ``"gamg"`` for a 3D mesh of
             at least ``GAMG_FROM_DOFS`` dofs, else ``"lu"``), ``"lu"`` (MUMPS) or ``"gamg"``
-            (GMRES with PETSc's
-            algebraic multigrid and the rigid-body near-nullspace, for large 3D meshes; see
-            README "3D and parallel scaling"). PETSc options ``-rolling_ksp_*``,
+            (GMRES with PETSc's algebraic multigrid and the rigid-body near-nullspace, for
+            large 3D meshes; README "Solvers for 3D"). PETSc options ``-rolling_ksp_*``,
             ``-rolling_pc_*`` override either.
         max_iterations: Maximum Newton iterations per step (-), >= 1.
         force_tolerance: Residual tolerance relative to the total weight (-), > 0.
@@ -556,9 +555,10 @@ class Solver:
         check.integer("contact_quadrature_degree", ge=1)
 
 
-#: solver.linear_solver = "auto" takes GAMG from this many dofs on (3D): at 32k dofs a Newton
-#: step with it took 1.9 s against MUMPS' 4.6 s serially, 1.1 s against 3.0 s on 2 ranks
-#: (benchmarks/bench_3d_scaling.py); on the 7k-dof test meshes MUMPS is faster.
+#: solver.linear_solver = "auto" takes GAMG from this many dofs on (3D): at 12k dofs a Newton
+#: step with it took as long as with MUMPS (1.59 against 1.54 s serially, 0.95 against 0.96 s
+#: on 2 ranks), at 32k 1.9 s against 4.6 s and 1.1 s against 3.0 s
+#: (benchmarks/bench_3d_scaling.py --meshes coarse 32k).
 GAMG_FROM_DOFS = 20_000
 
 
