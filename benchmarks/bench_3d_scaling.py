@@ -5,8 +5,8 @@ default) and each solver choice,
 
 - ``condensed``: the nonlinear default, the stored corotational tangent factorised by MUMPS
   once per step size plus the exact contact block (``linearised.CondensedNewton``);
-- ``newton-lu``: PETSc Newton (``newtontr``), the Jacobian refactorised by MUMPS every
-  iteration (``solver.linear_solver = "lu"``);
+- ``newton-lu``: PETSc Newton (``newtonls``, the line search), the Jacobian refactorised by
+  MUMPS every iteration (``solver.linear_solver = "lu"``);
 - ``newton-gamg``: the same Newton with GMRES + GAMG and the rigid-body near-nullspace
   (``solver.linear_solver = "gamg"``);
 
@@ -45,8 +45,8 @@ from fenics_rolling import study  # noqa: E402
 #: solver name -> scene overrides
 SOLVERS = {
     "condensed": ["solver.snes_type=condensed"],
-    "newton-lu": ["solver.snes_type=newtontr", "solver.linear_solver=lu"],
-    "newton-gamg": ["solver.snes_type=newtontr", "solver.linear_solver=gamg"],
+    "newton-lu": ["solver.snes_type=newtonls", "solver.linear_solver=lu"],
+    "newton-gamg": ["solver.snes_type=newtonls", "solver.linear_solver=gamg"],
 }
 #: mesh name -> (size, tread_size) of a 0.2 m tyre
 MESHES = {"coarse": (0.06, 0.03), "32k": (0.04, 0.02), "106k": (0.025, 0.0125)}
@@ -135,7 +135,7 @@ def project(results: list[dict], dofs: float = 1e6) -> dict:
                          and r["solver"] == solver and r["ranks"] == ranks)
             if len(pts) < 2:
                 continue
-            (n0, t0, m0), (n1, t1, m1) = pts[0], pts[-1]
+            (n0, t0, m0), (n1, t1, m1) = pts[-2], pts[-1]      # the two largest meshes
             p = math.log(t1 / t0) / math.log(n1 / n0)
             q = math.log(m1 / m0) / math.log(n1 / n0)
             out[f"{solver}/{ranks}"] = {"time_exponent": p, "memory_exponent": q,

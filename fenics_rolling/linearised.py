@@ -43,7 +43,7 @@ from petsc4py import PETSc
 
 from fenics_rolling import compat, profiling
 from fenics_rolling.problem import RollingProblem
-from fenics_rolling.scene import Scene, nonlinear_solver
+from fenics_rolling.scene import Scene, linear_solver, nonlinear_solver
 from fenics_rolling.solver import NewtonSolver, SolveResult
 
 
@@ -51,7 +51,7 @@ def create_problem(scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD) -> RollingProb
     """The problem of the scene's ``model.kind`` (and, for "nonlinear", its solver)."""
     if scene.model.kind != "nonlinear":
         return LinearisedProblem(scene, comm)
-    if nonlinear_solver(scene) == "condensed":
+    if scene.solver.snes_type in ("condensed", "auto"):      # "auto" decides on the mesh
         return StoredTangentProblem(scene, comm)
     return RollingProblem(scene, comm)
 
@@ -95,6 +95,8 @@ class LinearisedProblem(RollingProblem):
         n = self.V.dofmap.index_map.size_local
         self._X = self.V.tabulate_dof_coordinates()[:n, :self.gdim]   # owned nodes, reference
         self._r0 = self._X - np.asarray(self.mass_centre)
+        if self.K is None:          # StoredTangentProblem solved by Newton: no bulk matrices
+            return
         self._work2 = self.K.createVecRight()
         self._force = self.K.createVecRight()
         self._moment_arm = self.K.createVecRight()
@@ -286,7 +288,13 @@ class StoredTangentProblem(LinearisedProblem):
         self._jacobian_form = None
 
     def _build_residual(self) -> None:
-        LinearisedProblem._build_residual(self)     # boundary forms, contact block, K
+        #: False where solver.snes_type = "auto" chose Newton for this mesh (large 3D): then
+        #: only the residual is compiled (its Jacobian when Newton first asks) and no K
+        self.condensed = nonlinear_solver(self.scene, self.num_dofs) == "condensed"
+        if self.condensed:
+            LinearisedProblem._build_residual(self)     # boundary forms, contact block, K
+        else:
+            self.K = None
         self._R = self._residual()
         self.residual_form = compat.create_form(self._R)
 
@@ -300,9 +308,15 @@ class StoredTangentProblem(LinearisedProblem):
         return self._jacobian_form
 
     def make_solver(self, atol: float):
+        if not self.condensed:
+            return self.newton_solver(nonlinear_solver(self.scene, self.num_dofs), atol)
         sc = self.scene.solver
         condensed = CondensedNewton(self, atol=atol, max_iterations=sc.max_iterations)
-        return FallbackSolver(self, condensed, lambda: self.newton_solver("newtontr", atol))
+        # newtontr with an exact (LU) solve; with GAMG the line search (see
+        # scene.nonlinear_solver)
+        krylov = linear_solver(self.scene, self.num_dofs) != "lu"
+        return FallbackSolver(self, condensed, lambda: self.newton_solver(
+            "newtonls" if krylov else "newtontr", atol))
 
     def assemble_residual(self, b: PETSc.Vec) -> None:
         RollingProblem.assemble_residual(self, b)

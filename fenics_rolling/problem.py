@@ -192,7 +192,8 @@ class RollingProblem:
 
     def make_solver(self, atol: float):
         """The nonlinear solver of this model: PETSc SNES (Newton) with the exact Jacobian."""
-        return self.newton_solver(scene_module.nonlinear_solver(self.scene), atol)
+        return self.newton_solver(scene_module.nonlinear_solver(self.scene, self.num_dofs),
+                                  atol)
 
     # -- diagnostics --------------------------------------------------------------------------
     def _build_diagnostics(self) -> None:

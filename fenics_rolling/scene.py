@@ -514,8 +514,9 @@ class Solver:
 
     Attributes:
         snes_type: The nonlinear kind's solver: ``"auto"`` (the default: ``"condensed"`` in
-            2D, ``"newtontr"`` in 3D, where the condensed solver's stored factor and tread
-            compliance cost more than Newton with AMG; README "Solvers for 3D"),
+            2D and for 3D meshes below ``GAMG_FROM_DOFS`` dofs, ``"newtonls"`` from there on,
+            where the condensed solver's stored factor and tread compliance cost more than
+            Newton with AMG; README "Solvers for 3D"),
             ``"condensed"``, the linear
             kinds' condensed Newton on the nonlinear residual (its tangent is the stored
             corotational linear one plus the exact contact block; see
@@ -555,19 +556,22 @@ class Solver:
         check.integer("contact_quadrature_degree", ge=1)
 
 
-#: solver.linear_solver = "auto" takes GAMG from this many dofs on (3D): at 12k dofs a Newton
-#: step with it took as long as with MUMPS (1.59 against 1.54 s serially, 0.95 against 0.96 s
-#: on 2 ranks), at 32k 1.9 s against 4.6 s and 1.1 s against 3.0 s
-#: (benchmarks/bench_3d_scaling.py --meshes coarse 32k).
+#: "auto" (solver.snes_type, solver.linear_solver) switches a 3D mesh from the condensed solver
+#: to Newton (newtonls) with GMRES + GAMG at this many dofs. Per step of the 3D tyre's impact
+#: (benchmarks/bench_3d_scaling.py, serially): at 12k dofs condensed 0.90 s, Newton with GAMG
+#: 1.44 s, with MUMPS 1.66 s; at 32k 3.3, 2.8 and 4.6 s.
 GAMG_FROM_DOFS = 20_000
 
 
-def nonlinear_solver(scene: "Scene") -> str:
-    """The nonlinear kind's solver with "auto" resolved: condensed in 2D, newtontr in 3D."""
+def nonlinear_solver(scene: "Scene", dofs: int) -> str:
+    """The nonlinear kind's solver with "auto" resolved for a mesh of ``dofs`` dofs: the
+    condensed one in 2D and below ``GAMG_FROM_DOFS`` in 3D, else newtonls: with a
+    Krylov solver PETSc's newtontr cuts each GMRES solve at its trust radius, and on the
+    3D wheel's first impact it then stalled for 25 iterations where newtonls took 4."""
     kind = scene.solver.snes_type
     if kind != "auto":
         return kind
-    return "condensed" if scene.mesh.dim == 2 else "newtontr"
+    return "condensed" if scene.mesh.dim == 2 or dofs < GAMG_FROM_DOFS else "newtonls"
 
 
 def linear_solver(scene: "Scene", dofs: int) -> str:

@@ -56,9 +56,12 @@ def test_settled_3d_wheel_carries_its_weight(kind):
 
 
 @pytest.mark.mpi
-def test_plane_strain_slice_reproduces_the_2d_model():
+@pytest.mark.parametrize("solver", ["auto", "newtonls"])
+def test_plane_strain_slice_reproduces_the_2d_model(solver):
     """A 3D slice with u_z = 0 on both sides (``model.sides = "plane-strain"``) is the 2D
-    plane-strain model: settle, then a moment that rolls the wheel (sticking patch).
+    plane-strain model: settle, then a moment that rolls the wheel (sticking patch). The
+    constraint enters the condensed solver (this mesh's "auto") and PETSc's Newton differently
+    (zeroed rows of the bulk factor and contact block; Dirichlet rows of the Jacobian): both.
 
     Tolerance: the two differ by the discretisation (tetrahedra of the 3D mesh against the
     2D triangles, same element sizes). The 2D model's own mesh error on this scene, measured
@@ -72,7 +75,8 @@ def test_plane_strain_slice_reproduces_the_2d_model():
               "output.probes=[]", "output.fields=false"]
     flat = simulation(*common, "loads.moment=300.0")
     slab = simulation(*common, "mesh.dim=3", "model.sides=plane-strain",
-                      *scaled_loads(width, moment=300.0, axle_force=0.0))
+                      *scaled_loads(width, moment=300.0, axle_force=0.0),
+                      f"solver.snes_type={solver}")
     for sim in (flat, slab):
         sim.run()
     a, b = flat.rows, slab.rows
@@ -136,9 +140,11 @@ def sim_weight(width: float) -> float:
 @pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own processes")
 def test_3d_mpirun_two_ranks_reproduces_serial(tmp_path):
     """The 3D time series (settle, then a drive with a lateral force) on 2 ranks equals the
-    serial one. Tolerance 1e-6 of each column's scale (the lateral columns: of the normal
-    force's and of the speed's), as in the 2D test (test_cli): partitioning changes only
-    round-off, which the tight Newton tolerance (1e-9 of the weight) keeps near 1e-8."""
+    serial one, with the solver of large 3D meshes (Newton, GMRES + GAMG; the condensed one is
+    the 2D test's, test_cli). Tolerance 1e-6 of each column's scale (the lateral columns: of
+    the normal force's and of the speed's), as in the 2D test: partitioning changes the
+    round-off and GAMG's aggregates, and both are held below the Newton tolerance (1e-9 of the
+    weight; GMRES to 1e-8 of each Newton residual)."""
     import csv
     import subprocess
     import sys
@@ -147,7 +153,8 @@ def test_3d_mpirun_two_ranks_reproduces_serial(tmp_path):
 
     scene = COARSE_3D + scaled_loads(0.1) + [
         "time.settle_time=0.06", "loads.ramp_time=0.03", "time.drive_time=0.03",
-        "loads.lateral_force=20.0", "solver.force_tolerance=1e-9"]
+        "loads.lateral_force=20.0", "solver.force_tolerance=1e-9",
+        "solver.snes_type=newtonls", "solver.linear_solver=gamg"]
     sets = [a for o in scene for a in ("--set", o)]
     cli = [sys.executable, "-m", "fenics_rolling", "run", "--quiet"]
     for name, prefix in (("serial", []), ("mpi", ["mpirun", "-n", "2"])):
