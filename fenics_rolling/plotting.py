@@ -324,7 +324,7 @@ def figure_lateral(run: RunData):
         art = ax1.scatter(patch["x_rel"][last], patch["z"][last], c=patch["pressure"][last],
                           s=18, cmap="viridis", linewidths=0)
         fig.colorbar(art, ax=ax1, label="bedding pressure $p_n$ (Pa)")
-        ax1.set_aspect("equal")
+        ax1.set_aspect("equal", adjustable="datalim")   # fill the panel, true shape
         ax1.set_xlabel(r"$x - \bar z_1$ (m)")
         ax1.set_ylabel("z (m), along the axle")
         ax1.set_title(f"contact footprint at t = {patch['t'][-1]:.4g} s")
