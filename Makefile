@@ -59,8 +59,8 @@ benchmark: setup
 
 # The speed-accuracy study (a few minutes each; drop --quick for the night-long full mode).
 study: setup
-	$(PY) demos/benchmark_work_precision.py --quick --force
-	$(PY) demos/stability_map.py --quick --force
+	$(PY) studies/work_precision.py --quick --force
+	$(PY) studies/stability_map.py --quick --force
 
 clean:
 	rm -rf $(VENV) results *.egg-info

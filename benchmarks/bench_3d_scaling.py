@@ -4,7 +4,7 @@ For two 3D meshes of the default wheel as a 0.2 m tyre (about 32k and 106k P2 do
 default) and each solver choice,
 
 - ``condensed``: the nonlinear default, the stored corotational tangent factorised by MUMPS
-  once per step size plus the exact contact block (``linearised.CondensedNewton``);
+  once per step size plus the exact contact block (``solvers.condensed.CondensedNewton``);
 - ``newton-lu``: PETSc Newton (``newtonls``, the line search), the Jacobian refactorised by
   MUMPS every iteration (``solver.linear_solver = "lu"``);
 - ``newton-gamg``: the same Newton with GMRES + GAMG and the rigid-body near-nullspace
@@ -77,10 +77,10 @@ def worker(args) -> None:
     scene = load_scene(None, scene_overrides(args.size, args.tread, args.steps)
                        + SOLVERS[args.solver])
     start = time.perf_counter()
-    sim = Simulation(scene, comm)
+    sim = Simulation.from_scene(scene, comm)
     setup = time.perf_counter() - start
     dt = scene.time.dt
-    sim.problem.integrator.settle_damping.value = sim.settle_damping
+    sim.problem.integrator.settle_damping.value = sim.damping.value
     sim._record(0.0, 0, 0)
     sim._advance(2 * dt)                          # warm-up: first factorisations
     warm = time.perf_counter()

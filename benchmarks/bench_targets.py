@@ -49,20 +49,20 @@ def measure_floor(kind: str, repeat: int) -> dict:
     from mpi4py import MPI
     from petsc4py import PETSc
 
-    from fenics_rolling import linearised
     from fenics_rolling.scene import load_scene
     from fenics_rolling.simulation import Simulation
+    from fenics_rolling.solvers.bulk_factor import BulkFactor
 
     comm = MPI.COMM_WORLD
     overrides = [f"model.kind={kind}", "time.drive_time=0.0", "output.fields=false"]
     if kind == "nonlinear":
         overrides.append("solver.snes_type=condensed")
-    sim = Simulation(load_scene(None, overrides), comm)
+    sim = Simulation.from_scene(load_scene(None, overrides), comm)
     sim.settle()
     p, solver = sim.problem, sim.solver
     condensed = getattr(solver, "primary", solver)
-    b = condensed.b
-    x = p.K.createVecLeft()
+    b, tangent = condensed.b, condensed.tangent
+    x = tangent.K.createVecLeft()
 
     def mean_ms(action) -> float:
         action()
@@ -76,11 +76,11 @@ def measure_floor(kind: str, repeat: int) -> dict:
     residual = mean_ms(lambda: p.assemble_residual(b))
     factors = {}
     for backend in ("redundant", "mumps"):
-        a_mass, a_stiff = p.tangent_coefficients()
-        A = p.K.duplicate(copy=True)
+        a_mass, a_stiff = tangent.coefficients()
+        A = tangent.K.duplicate(copy=True)
         A.scale(a_stiff)
         A.axpy(a_mass, p.mass_matrix, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
-        factor = linearised.BulkFactor(A, comm, backend)
+        factor = BulkFactor(A, comm, backend)
         factors[backend] = mean_ms(lambda: factor.solve(b, x))
         factor.destroy()
         A.destroy()

@@ -27,7 +27,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from fenics_rolling import runner
-from fenics_rolling.compare import compare_runs
+from fenics_rolling.post.compare import compare_runs
 from fenics_rolling.scene import load_scene
 
 comm = MPI.COMM_WORLD

@@ -24,7 +24,8 @@ from matplotlib.image import imread
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from fenics_rolling import plotting, runner
+from fenics_rolling import runner
+from fenics_rolling.post import figures, plotting
 from fenics_rolling.scene import load_scene
 
 comm = MPI.COMM_WORLD
@@ -63,8 +64,8 @@ if comm.rank == 0:
     for case in cases:
         plotting.plot_folder(root / case, pictures=not os.environ.get("CI"))
         run = plotting.load_run(root / case)
-        zones[case] = plotting.adhesion_zone(run)
-        late = run.late()
+        zones[case] = figures.adhesion_zone(run)
+        late = figures.late_mask(run)
         print(f"{case:>13s}: final speed {run.series['v1'][-1]:+.3f} m/s, late mean slip "
               f"{np.mean(run.series['slip_velocity'][late]):+.2e} m/s, mu "
               f"{np.median(run.series['friction_ratio'][late]):+.3f}; stick fraction "

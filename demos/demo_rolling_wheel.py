@@ -23,15 +23,17 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from fenics_rolling import output, profiling
+from fenics_rolling import models, output, profiling, run_folder
 from fenics_rolling.scene import load_scene
 from fenics_rolling.simulation import Simulation
+from fenics_rolling.solvers import select
+from fenics_rolling.summary import summarise
 
 comm = MPI.COMM_WORLD
 overrides = ["time.drive_time=0.1", "mesh.size=0.02", "mesh.tread_size=0.02"] \
     if os.environ.get("CI") else []
 scene = load_scene(None, overrides)
-folder = output.prepare_folder(pathlib.Path("results") / "demo_rolling_wheel", True, comm)
+folder = run_folder.prepare(pathlib.Path("results") / "demo_rolling_wheel", True, comm)
 # -
 
 # The scene is validated into frozen dataclasses; every value is in SI units.
@@ -41,14 +43,24 @@ PETSc.Sys.Print(f"wheel R = {scene.wheel.outer_radius} m, hub {scene.wheel.hub_r
                 f"E = {scene.material.young_modulus:.3g} Pa; bedding k = "
                 f"{scene.bedding.modulus:.3g} Pa/m; M = {scene.loads.moment} N m/m; "
                 f"F_Z = {scene.loads.axle_force} N/m")
-sim = Simulation(scene, comm)
-sim.output = output.RunOutput(folder, comm, sim.problem.msh, scene.output.fields)
-sim.probes = output.ProbeSet(sim.problem.msh, scene.output.probes, scene.reference_centre,
-                             scene.wheel.outer_radius)
+# -
+
+# The data flow is one way: the scene gives the mesh and the problem (with its model kind),
+# the problem its solver, the mesh the output files; the time loop receives all of them.
+
+# +
+profile = profiling.Profile(comm)               # started before the mesh: it times the set-up
+problem = models.create_problem(scene, comm)
+solver = select.create_solver(problem)
+files = output.RunOutput(folder, comm, problem.msh, scene.output.fields)
+probes = output.ProbeSet(problem.msh, scene.output.probes, scene.reference_centre,
+                         scene.wheel.outer_radius)
+sim = Simulation(scene, problem, solver, output.Recorder(files, probes, scene.output.every),
+                 profile=profile)
 try:
     sim.run()
 finally:
-    sim.output.close()
+    files.close()
 # -
 
 # ## What the run shows
@@ -79,7 +91,7 @@ PETSc.Sys.Print(f"drive: final speed {drive[-1]['v1']:.4f} m/s, mean slip {slip.
                 f"{np.nanmean([r['stick_fraction'] for r in late]):.3f}")
 PETSc.Sys.Print(f"energy: residual over the drive {residual:.3e} J/m against "
                 f"{work:.3f} J/m of external work")
-summary = sim.summary()
+summary = summarise(sim)
 PETSc.Sys.Print(f"{summary['dofs']} dofs on {comm.size} rank(s): "
                 f"{1e3 * summary['timings']['per_step']:.1f} ms per step, "
                 f"{summary['newton']['mean_iterations_per_step']:.2f} Newton iterations per step")

@@ -20,7 +20,8 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from fenics_rolling import output, plotting, runner
+from fenics_rolling import run_folder, runner
+from fenics_rolling.post import plotting
 from fenics_rolling.scene import load_scene
 
 comm = MPI.COMM_WORLD
@@ -28,7 +29,7 @@ here = pathlib.Path(__file__).resolve().parent
 overrides = ["time.drive_time=0.04", "mesh.size=0.06", "mesh.tread_size=0.03",
              "time.settle_time=0.15", "output.every=5"] if os.environ.get("CI") else []
 scene = load_scene(here / "scenes" / "wheel_3d.toml", overrides)
-folder = output.prepare_folder(pathlib.Path("results") / "demo_wheel_3d", True, comm)
+folder = run_folder.prepare(pathlib.Path("results") / "demo_wheel_3d", True, comm)
 # -
 
 # +

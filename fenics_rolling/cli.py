@@ -18,9 +18,7 @@ import os
 import signal
 import sys
 
-EXIT_BAD_INPUT = 2
-EXIT_DIVERGED = 3
-EXIT_INTERRUPTED = 130
+from fenics_rolling.runner import EXIT_BAD_INPUT
 
 
 class _Parser(argparse.ArgumentParser):
@@ -100,12 +98,14 @@ def _say(message: str, stream=sys.stdout) -> None:
 
 def _compare(args: argparse.Namespace, petsc_args: list[str]) -> int:
     """``fenics-rolling compare``: raises BadInput, else prints where the files are."""
-    from fenics_rolling.compare import FILES, CompareError, compare_runs
+    from mpi4py import MPI
+
+    from fenics_rolling.post.compare import FILES, CompareError, compare_runs
 
     if petsc_args:
         raise BadInput(f"compare takes no PETSc options: {' '.join(petsc_args)}")
     try:
-        result = compare_runs(args.dirs, args.out, force=args.force)
+        result = compare_runs(args.dirs, args.out, force=args.force, comm=MPI.COMM_WORLD)
     except CompareError as err:
         raise BadInput(err) from None
     first, last = result["window"]
@@ -117,7 +117,7 @@ def _compare(args: argparse.Namespace, petsc_args: list[str]) -> int:
 
 def _plot(args: argparse.Namespace) -> int:
     """``fenics-rolling plot``: raises BadInput, else prints where the files are (rank 0)."""
-    from fenics_rolling.plotting import PlotError, plot_folder
+    from fenics_rolling.post.plotting import PlotError, plot_folder
 
     if not math.isfinite(args.exaggeration):
         raise BadInput(f"--exaggeration {args.exaggeration}: must be a finite number")

@@ -1,4 +1,8 @@
-"""Run outputs: timeseries.csv, probes.csv, fields.xdmf (+ .h5) and run.json.
+"""Run outputs: timeseries.csv, probes.csv, patch.csv, fields.xdmf (+ .h5) and run.json.
+
+``RunOutput`` writes the files of one run, ``Recorder`` decides what goes into them per step
+(and prints the progress), ``ProbeSet`` evaluates the probe points; ``run_folder`` reads a run
+back.
 
 Rank 0 writes the CSV files and run.json, flushing every row, so a run that stops early leaves
 readable files; XDMF writes are collective. ``RunOutput.close`` is safe to call more than once
@@ -10,14 +14,12 @@ from __future__ import annotations
 import csv
 import json
 import math
-import os
 import pathlib
-import shutil
 
 import numpy as np
 from mpi4py import MPI
 
-from fenics_rolling import compat
+from fenics_rolling import compat, profiling
 
 #: Columns of timeseries.csv, in order (units in the README).
 TIMESERIES_COLUMNS = (
@@ -54,38 +56,6 @@ def patch_columns(gdim: int) -> tuple[str, ...]:
 
 class ProbeOutside(ValueError):
     """A probe point lies outside the mesh (bad input)."""
-
-
-class OutputExists(RuntimeError):
-    """The output folder holds an earlier run and overwriting was not asked for."""
-
-
-def prepare_folder(path: str | os.PathLike, force: bool, comm: MPI.Comm) -> pathlib.Path:
-    """Create the output folder; refuse a non-empty one unless ``force`` (then empty it)."""
-    folder = pathlib.Path(path)
-    error = None
-    if comm.rank == 0:
-        try:
-            if folder.exists() and not folder.is_dir():
-                error = f"output path '{folder}' exists and is not a folder"
-            elif folder.exists() and any(folder.iterdir()):
-                if force:
-                    for child in folder.iterdir():
-                        if child.is_dir():
-                            shutil.rmtree(child)
-                        else:
-                            child.unlink()
-                else:
-                    error = (f"output folder '{folder}' already holds files; "
-                             "pass --force to overwrite it or choose another --out")
-            if error is None:
-                folder.mkdir(parents=True, exist_ok=True)
-        except OSError as err:
-            error = f"cannot create the output folder '{folder}': {err.strerror or err}"
-    error = comm.bcast(error, root=0)
-    if error:
-        raise OutputExists(error)
-    return folder
 
 
 def _format(value) -> str:
@@ -231,3 +201,51 @@ def _json_default(value):
     if isinstance(value, tuple):
         return list(value)
     raise TypeError(f"not JSON-serialisable: {type(value)}")
+
+
+class Recorder:
+    """What a run writes per step: its time-series row, patch rows, probes, and the fields every
+    ``every`` steps (once per time value); and the progress lines. ``output`` (a ``RunOutput``)
+    and ``probes`` (a ``ProbeSet``) may be None: a run in memory (tests)."""
+
+    def __init__(self, output: "RunOutput | None" = None, probes: "ProbeSet | None" = None,
+                 every: int = 1, progress: bool = False, comm: MPI.Comm = MPI.COMM_WORLD):
+        self.output, self.probes, self.every = output, probes, every
+        self.progress = progress and comm.rank == 0
+        self._steps_since_fields = 0
+        self._last_field_time = None
+        self._next_progress = 0.0
+
+    def record(self, problem, row: dict, end_time: float) -> None:
+        """Write the row of the stored state (and what belongs to it); print progress."""
+        t, dt = row["t"], row["dt"]
+        if self.output is not None:
+            with profiling.timer("output"):
+                self.output.write_row(row)
+                self.output.write_patch(t, problem.patch_rows(row["z1"]))
+                if self.probes is not None:
+                    self.output.write_probes(t, self.probes.evaluate(problem.u_n, problem.v_n))
+            self._steps_since_fields += 1
+            if self._steps_since_fields >= self.every or dt == 0.0:
+                self.write_fields(problem, t)
+        if self.progress and t >= self._next_progress:
+            self._next_progress = t + 0.02 * max(end_time, 1e-12)
+            print(f"  t = {t:8.4f} s  {row['phase']:6s}  dt = {dt:.2e}  "
+                  f"newton = {row['newton_iterations']:2d}  v = {row['v1']:+.4f} m/s  "
+                  f"slip = {row['slip_velocity']:+.3e} m/s  "
+                  f"F_T/F_N = {row['friction_ratio']:+.3f}", flush=True)
+
+    def write_fields(self, problem, t: float) -> None:
+        """Write u, v and the contact pressure at t (once per time value)."""
+        if self.output is None or t == self._last_field_time:
+            return
+        self._last_field_time = t
+        self._steps_since_fields = 0
+        with profiling.timer("output"):
+            problem.update_pressure()
+            self.output.write_fields(t, (problem.u_n, problem.v_n, problem.pressure))
+
+    def finish(self, problem, t: float) -> None:
+        """The fields of the last state, if not written yet (every exit path)."""
+        if self.output is not None and self._steps_since_fields > 0:
+            self.write_fields(problem, t)

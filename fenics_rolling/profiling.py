@@ -29,8 +29,11 @@ from mpi4py import MPI
 
 SECTIONS = ("mesh", "jit", "residual assembly", "jacobian assembly", "factorisation", "solve",
             "rigid-body integrals", "output")
-#: The sections a nonlinear solve calls; what it spends beyond them is its "solve".
-SOLVER_SECTIONS = ("residual assembly", "jacobian assembly", "factorisation")
+#: The sections a nonlinear solve calls; what it spends beyond them is its "solve". "jit": the
+#: exact Jacobian of the nonlinear kind is compiled when the fallback Newton first needs it,
+#: inside a solve (left out here, a cold JIT cache booked its compile twice, and the sections
+#: added up to more than the run).
+SOLVER_SECTIONS = ("residual assembly", "jacobian assembly", "factorisation", "jit")
 PREFIX = "~Rolling: "
 
 

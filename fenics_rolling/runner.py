@@ -1,4 +1,10 @@
-"""Run one scene into an output folder, with clean shutdown on divergence and interruption."""
+"""Run one scene into an output folder, with clean shutdown on divergence and interruption.
+
+The data flow of a run: scene -> mesh and problem (``models.create_problem``) -> solver
+(``solvers.select``) -> output files and recorder (``output``) -> time loop (``simulation``) ->
+run.json (``summary``). The exit statuses of ``fenics-rolling`` live here (``cli`` imports this
+module, never the reverse).
+"""
 
 from __future__ import annotations
 
@@ -7,11 +13,13 @@ import signal
 import sys
 import time
 
-from mpi4py import MPI
+from fenics_rolling import __version__
 
-from fenics_rolling import __version__, output, profiling
-from fenics_rolling.scene import scene_to_dict
-from fenics_rolling.simulation import RunDiverged, RunInterrupted, Simulation
+# The statuses of ``fenics-rolling``. This module imports dolfinx (and so initialises PETSc)
+# only inside ``run``: the CLI reads these before it hands its PETSc options to petsc4py.init.
+EXIT_BAD_INPUT = 2
+EXIT_DIVERGED = 3
+EXIT_INTERRUPTED = 130
 
 
 class _StopFlag:
@@ -47,6 +55,7 @@ def versions() -> dict:
     import mpi4py
     import petsc4py
     import ufl
+    from mpi4py import MPI
     from petsc4py import PETSc
 
     return {"fenics_rolling": __version__, "dolfinx": dolfinx.__version__,
@@ -63,13 +72,21 @@ def _say(comm, message: str, stream=sys.stdout) -> None:
 
 
 def run(scene, out: str, *, force: bool = False, progress: bool = True,
-        scene_source: str = "", comm: MPI.Comm = MPI.COMM_WORLD) -> int:
-    """Run ``scene`` into folder ``out``; returns the process exit status."""
-    from fenics_rolling.cli import EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_INTERRUPTED
+        scene_source: str = "", comm=None) -> int:
+    """Run ``scene`` into folder ``out`` (on ``comm``, default MPI.COMM_WORLD); returns the
+    process exit status."""
+    from mpi4py import MPI
 
+    from fenics_rolling import models, output, profiling, run_folder
+    from fenics_rolling.scene import scene_to_dict
+    from fenics_rolling.simulation import RunDiverged, RunInterrupted, Simulation
+    from fenics_rolling.solvers import select
+    from fenics_rolling.summary import summarise
+
+    comm = MPI.COMM_WORLD if comm is None else comm
     try:
-        folder = output.prepare_folder(out, force, comm)
-    except output.OutputExists as err:
+        folder = run_folder.prepare(out, force, comm)
+    except run_folder.FolderError as err:
         _say(comm, f"fenics-rolling: {err}", sys.stderr)
         return EXIT_BAD_INPUT
     stop = _StopFlag()
@@ -79,16 +96,19 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
     files = sim = summary = None
     code = 0
     try:
-        sim = Simulation(scene, comm, progress=progress, stop_requested=stop)
-        probes = output.ProbeSet(sim.problem.msh, scene.output.probes, scene.reference_centre,
+        profile = profiling.Profile(comm)
+        problem = models.create_problem(scene, comm)
+        solver = select.create_solver(problem)
+        probes = output.ProbeSet(problem.msh, scene.output.probes, scene.reference_centre,
                                  scene.wheel.outer_radius)
         with profiling.timer("output"):
-            files = output.RunOutput(folder, comm, sim.problem.msh, scene.output.fields)
-        sim.output, sim.probes = files, probes
-        meta["dofs"] = sim.problem.num_dofs
+            files = output.RunOutput(folder, comm, problem.msh, scene.output.fields)
+        recorder = output.Recorder(files, probes, scene.output.every, progress, comm)
+        sim = Simulation(scene, problem, solver, recorder, stop, profile)
+        meta["dofs"] = problem.num_dofs
         files.write_json(meta)
         _say(comm, f"fenics-rolling: {scene_source} -> {folder}/ on {comm.size} process(es), "
-                   f"{sim.problem.num_dofs} dofs, SNES {sim.solver.type}")
+                   f"{problem.num_dofs} dofs, SNES {solver.type}")
         sim.run()
     except output.ProbeOutside as err:
         _say(comm, f"fenics-rolling: scene error: {err}", sys.stderr)
@@ -107,7 +127,7 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
             with profiling.timer("output"):
                 files.close()
         if sim is not None:
-            summary = sim.summary()
+            summary = summarise(sim)
             meta.update(summary)
             meta["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
             if files is not None:

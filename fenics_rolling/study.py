@@ -1,25 +1,44 @@
 """Parameter studies: run scenes as separate processes and read back what they wrote.
 
-The work-precision benchmark and the stability map (``demos/``) run dozens of scenes that differ
-in a few ``--set`` overrides. Each case is its own ``fenics-rolling run`` process (optionally
-under ``mpirun``), so a case that diverges or crashes cannot take the study down, PETSc's
-options database starts clean, and the timings are the ones a user gets. This module does not
-import dolfinx; it only reads ``run.json`` and ``timeseries.csv``.
+The work-precision study and the stability map (``studies/``) run dozens of scenes of the
+default wheel that differ in a few ``--set`` overrides. This module is what they share:
+
+- ``run_case`` runs one case as its own ``fenics-rolling run`` process (under ``mpirun`` when
+  ``ranks > 1``), so a case that diverges or crashes cannot take the study down, PETSc's
+  options database starts clean, and the timings are the ones a user gets; ``run_all`` runs
+  a list of cases, several at a time in a thread pool if asked, with a progress line each;
+- ``Case``: what a finished (or failed) case left in its run folder, read back through
+  ``run_folder`` (``run.json`` and ``timeseries.csv``);
+- the command line both studies have (``arguments``, ``parse``): ``--quick``/``--smoke``,
+  ``--out``, ``--force``, ``--ranks``, ``--timeout`` and ``--set``; ``check_scenes``
+  validates ``--set`` and every case's overrides through ``scene.load_scene`` before
+  anything runs, and ``prepare_out`` the output folder. A bad input ends the study with one
+  line on stderr and exit status 2 (``fail``).
+
+The measures the studies compute from the time series are in ``study_measures``. Neither
+module imports dolfinx (nor matplotlib, until ``pyplot`` is called).
 """
 
 from __future__ import annotations
 
-import csv
+import argparse
+import concurrent.futures
 import dataclasses
-import json
+import itertools
 import math
 import os
 import pathlib
+import shutil
 import subprocess
 import sys
 import time
+from collections.abc import Mapping, Sequence
+from typing import NoReturn
 
 import numpy as np
+
+from fenics_rolling import run_folder
+from fenics_rolling.scene import SceneError, load_scene
 
 #: Exit statuses of ``fenics-rolling run`` (``cli.py``), by name.
 STATUS_BY_CODE = {0: "completed", 2: "bad-input", 3: "diverged", 130: "interrupted"}
@@ -27,14 +46,22 @@ STATUS_BY_CODE = {0: "completed", 2: "bad-input", 3: "diverged", 130: "interrupt
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
            OMPI_MCA_rmaps_base_oversubscribe="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
 
+#: Overrides every case gets before its own: no field output.
+CASE_BASE = ("output.fields=false",)
 
+#: The last line of a study's standard output when it ran to its end.
+FINISHED = "fenics_rolling demo finished"
+
+
+# -- a case ------------------------------------------------------------------------------------
 @dataclasses.dataclass
 class Case:
     """One finished (or failed) run of a study.
 
     ``status`` is the run's own status from run.json ("completed", "diverged", ...), or the exit
-    status by name when run.json is missing, or "timeout". ``series`` holds the time-series
-    columns as float arrays (``phase`` as an array of strings); ``summary`` is run.json.
+    status by name when run.json is missing, or "timeout". ``run`` is the run folder as read
+    back (``run_folder.Run``; empty where the run wrote nothing); ``summary`` is its run.json,
+    ``series`` its time series (float arrays, ``phase`` as strings).
     """
 
     overrides: list[str]
@@ -42,9 +69,16 @@ class Case:
     status: str
     returncode: int
     wall_time: float
-    summary: dict
-    series: dict[str, np.ndarray]
+    run: run_folder.Run
     stderr: str = ""
+
+    @property
+    def summary(self) -> dict:
+        return self.run.meta
+
+    @property
+    def series(self) -> dict[str, np.ndarray]:
+        return self.run.series
 
     @property
     def completed(self) -> bool:
@@ -53,12 +87,7 @@ class Case:
     @property
     def settle_end(self) -> float:
         """Time at which the drive phase began (nan if the run never reached it)."""
-        if "phase" not in self.series:
-            return math.nan
-        drive = np.flatnonzero(self.series["phase"] == "drive")
-        if not len(drive):
-            return math.nan
-        return float(self.series["t"][max(drive[0] - 1, 0)])
+        return self.run.settle_end
 
     def drive(self, name: str) -> tuple[np.ndarray, np.ndarray]:
         """(tau, values) of one column over the drive phase, tau = t - start of the drive."""
@@ -70,23 +99,15 @@ class Case:
     def timing(self, key: str) -> float:
         return float(self.summary.get("timings", {}).get(key, math.nan))
 
+    @property
+    def last_error(self) -> str:
+        """The last line of the run's stderr (why it failed), or its exit status."""
+        return (self.stderr.strip().splitlines() or [f"exit {self.returncode}"])[-1]
 
-def read_series(path: pathlib.Path) -> dict[str, np.ndarray]:
-    """timeseries.csv as arrays; a cut last line (a run killed mid-write) is dropped."""
-    if not path.exists():
-        return {}
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    if rows and None in rows[-1].values():
-        rows = rows[:-1]
-    columns: dict[str, np.ndarray] = {}
-    for key in (rows[0].keys() if rows else ()):
-        values = [r[key] for r in rows]
-        try:
-            columns[key] = np.array([float(v) for v in values])
-        except ValueError:
-            columns[key] = np.array(values)
-    return columns
+
+def case_overrides(overrides: Sequence[str]) -> list[str]:
+    """The overrides a case runs with: ``CASE_BASE``, then its own (which win)."""
+    return [*CASE_BASE, *overrides]
 
 
 def run_case(overrides: list[str], folder: str | os.PathLike, *, ranks: int = 1,
@@ -99,7 +120,7 @@ def run_case(overrides: list[str], folder: str | os.PathLike, *, ranks: int = 1,
     folder = pathlib.Path(folder)
     cmd = [sys.executable, "-m", "fenics_rolling", "run", "--out", str(folder), "--force",
            "--quiet"]
-    for item in ["output.fields=false", *overrides]:
+    for item in case_overrides(overrides):
         cmd += ["--set", item]
     cmd += list(petsc_options)
     if ranks > 1:
@@ -112,57 +133,162 @@ def run_case(overrides: list[str], folder: str | os.PathLike, *, ranks: int = 1,
         code, stderr = -1, (err.stderr or b"").decode() if isinstance(err.stderr, bytes) \
             else (err.stderr or "")
     wall = time.perf_counter() - start
-    summary = {}
-    if (folder / "run.json").exists():
-        try:
-            summary = json.loads((folder / "run.json").read_text())
-        except json.JSONDecodeError:
-            summary = {}
+    summary = run_folder.read_json(folder / run_folder.SUMMARY)
+    try:
+        series = run_folder.read_csv(folder / run_folder.TIMESERIES)
+    except run_folder.FolderError as err:        # a garbled file: the case has no series
+        series, stderr = {}, f"{stderr}\n{err}"
     if code == -1:
         status = "timeout"
     else:
         status = summary.get("status") or STATUS_BY_CODE.get(code, f"exit {code}")
         if status == "running":          # killed without writing its end
             status = STATUS_BY_CODE.get(code, f"exit {code}")
-    return Case(list(overrides), folder, status, code, wall, summary,
-                read_series(folder / "timeseries.csv"), stderr)
+    return Case(list(overrides), folder, status, code, wall,
+                run_folder.Run(folder, summary, series, {}, {}), stderr)
 
 
-def relative_rms_error(tau: np.ndarray, values: np.ndarray, tau_ref: np.ndarray,
-                       ref: np.ndarray, window: tuple[float, float] | None = None) -> float:
-    """RMS of (values - ref) over the reference times in ``window``, divided by RMS(ref).
+def run_all(cases: Mapping[str, Sequence[str]], root: str | os.PathLike, *, ranks: int = 1,
+            timeout: float | None = None, jobs: int = 1, drop: Sequence[str] = (),
+            width: int = 44) -> dict[str, Case]:
+    """Run every case ``{name: overrides}`` into ``root/name``, ``jobs`` at a time; returns
+    ``{name: Case}`` in the order given.
 
-    ``values`` is interpolated linearly onto the reference times; the window defaults to the
-    whole overlap of the two drive phases. A run that did not reach the window's end gives nan.
+    Cases start in the order given (put the most expensive first when ``jobs > 1``). A line
+    is printed as each case ends: its count, name (padded to ``width``), status, run.json's
+    total time, the process's wall time and the study's elapsed time, and for a case that did
+    not complete the last line of its stderr. The files named in ``drop`` (e.g.
+    ``"patch.csv"``) are deleted once the case has been read, to keep a large study small.
     """
-    lo, hi = window if window is not None else (0.0, float(tau_ref[-1]))
-    if len(tau) == 0 or tau[-1] < hi - 1e-9 * max(hi, 1.0):
-        return math.nan
-    keep = (tau_ref >= lo) & (tau_ref <= hi)
-    if not keep.any():
-        return math.nan
-    diff = np.interp(tau_ref[keep], tau, values) - ref[keep]
-    scale = math.sqrt(float(np.mean(ref[keep] ** 2)))
-    return math.sqrt(float(np.mean(diff**2))) / scale if scale > 0 else math.nan
+    root = pathlib.Path(root)
+    start, done = time.perf_counter(), {}
+
+    def one(name: str) -> tuple[str, Case]:
+        case = run_case(list(cases[name]), root / name, ranks=ranks, timeout=timeout)
+        for file in drop:
+            (case.folder / file).unlink(missing_ok=True)
+        return name, case
+
+    with concurrent.futures.ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
+        for future in concurrent.futures.as_completed([pool.submit(one, n) for n in cases]):
+            name, case = future.result()
+            done[name] = case
+            note = "" if case.completed else f"  <- {case.last_error[:120]}"
+            print(f"  [{len(done):4d}/{len(cases)}] {name:<{width}s} {case.status:<10s} "
+                  f"{case.timing('total'):7.1f} s (process {case.wall_time:6.1f} s, elapsed "
+                  f"{time.perf_counter() - start:6.0f} s){note}", flush=True)
+    return {name: done[name] for name in cases}
 
 
-def observed_order(h: np.ndarray, error: np.ndarray) -> float:
-    """Least-squares slope of log(error) against log(h): the observed order of convergence."""
-    h, error = np.asarray(h, float), np.asarray(error, float)
-    keep = np.isfinite(error) & (error > 0) & (h > 0)
-    if keep.sum() < 2:
-        return math.nan
-    return float(np.polyfit(np.log(h[keep]), np.log(error[keep]), 1)[0])
+# -- the command line --------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> NoReturn:       # one line, exit 2, no usage dump
+        fail(self.prog, message)
 
 
-def pareto_front(cost: np.ndarray, error: np.ndarray) -> np.ndarray:
-    """Indices of the points no other point beats in both cost and error, by rising cost."""
-    cost, error = np.asarray(cost, float), np.asarray(error, float)
-    order = [i for i in np.argsort(cost, kind="stable") if np.isfinite(error[i])
-             and np.isfinite(cost[i])]
-    front, best = [], math.inf
-    for i in order:
-        if error[i] < best:
-            front.append(int(i))
-            best = error[i]
-    return np.array(front, dtype=int)
+def fail(prog: str, message: str) -> NoReturn:
+    """End the study: ``prog: message`` as one line on stderr, exit status 2 (bad input)."""
+    print(f"{prog}: {message}", file=sys.stderr)
+    raise SystemExit(2)
+
+
+def arguments(prog: str, description: str, *, out: str, ranks: int | None = 1,
+              timeout: float | None = None) -> argparse.ArgumentParser:
+    """The parser of the options every study has; a study adds its own to it.
+
+    ``--quick`` and ``--smoke`` choose the study's size (``args.mode`` after ``parse``: "smoke",
+    "quick" or "full"); ``--set`` (repeatable, ``args.overrides``) adds overrides to every
+    case. ``out``, ``ranks`` and ``timeout`` are the defaults of ``--out``, ``--ranks`` (None:
+    2, or 1 with ``--smoke``) and ``--timeout`` (s per case; None: no limit).
+    """
+    parser = _Parser(prog=prog, description=description)
+    size = parser.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_true", help="a few minutes on 2 cores")
+    size.add_argument("--smoke", action="store_true", help="a tiny run, for the tests")
+    parser.add_argument("--out", default=out, help=f"output folder (default {out})")
+    parser.add_argument("--force", action="store_true",
+                        help="write into a non-empty --out (its earlier run folders are removed)")
+    parser.add_argument("--ranks", type=int, default=ranks,
+                        help="MPI processes per case (default "
+                             + ("2, 1 with --smoke)" if ranks is None else f"{ranks})"))
+    parser.add_argument("--timeout", type=float, default=timeout,
+                        help="seconds after which a case is stopped"
+                             + (" (default: none)" if timeout is None else f" ({timeout:g})"))
+    parser.add_argument("--set", action="append", default=[], dest="overrides",
+                        metavar="SECTION.KEY=VALUE",
+                        help="an override for every case, e.g. solver.snes_type=newtontr "
+                             "(repeatable; the study's own keys win)")
+    return parser
+
+
+def parse(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> argparse.Namespace:
+    """Parse and check the common options; ``fail`` on a bad one (``--set`` is checked by
+    ``check_scenes``, once the cases are known)."""
+    args = parser.parse_args(argv)
+    args.mode = "smoke" if args.smoke else "quick" if args.quick else "full"
+    if args.ranks is None:
+        args.ranks = 1 if args.smoke else 2
+    if args.ranks < 1:
+        parser.error(f"--ranks {args.ranks}: must be >= 1")
+    if args.timeout is not None and not args.timeout > 0:
+        parser.error(f"--timeout {args.timeout:g}: must be > 0")
+    return args
+
+
+def check_scenes(prog: str, overrides: Sequence[str],
+                 cases: Mapping[str, Sequence[str]]) -> dict:
+    """Validate the ``--set`` overrides, then every case's, as its run will load them; returns
+    ``{name: Scene}`` of the cases.
+
+    A scene the scene module rejects ends the study before any case runs: ``fail`` with
+    ``scene error: <message>`` (with ``case <name>: `` before the message when only a case's
+    own overrides make it invalid), the message naming the key, the value and what is allowed.
+    """
+    scenes = {}
+    for name, items in [(None, overrides), *cases.items()]:
+        try:
+            scene = load_scene(None, case_overrides(items))
+        except SceneError as err:
+            fail(prog, "scene error: " + (f"case {name}: " if name else "") + str(err))
+        if name is not None:
+            scenes[name] = scene
+    return scenes
+
+
+def prepare_out(prog: str, out: str | os.PathLike, force: bool,
+                owned: Sequence[str] = ("cases",)) -> pathlib.Path:
+    """Create the study's output folder; ``fail`` if it holds files and not ``force``.
+
+    With ``force`` the study's own sub-folders ``owned`` (earlier case folders) are removed,
+    other files are kept and the study's files are overwritten.
+    """
+    out = pathlib.Path(out)
+    try:
+        if not (force and out.is_dir()):
+            return run_folder.prepare(out, force=False)
+        for sub in owned:
+            shutil.rmtree(out / sub, ignore_errors=True)
+    except run_folder.FolderError as err:
+        fail(prog, str(err))
+    return out
+
+
+def pyplot():
+    """matplotlib.pyplot with the Agg backend (imported when a study draws its charts)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def fmt(value, spec: str = ".2e") -> str:
+    """A number for a printed table by the format ``spec``; 'nan' (or '-' when not a number)
+    right-aligned to the spec's width."""
+    width = int("".join(itertools.takewhile(str.isdigit, spec)) or 0)
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return "-".rjust(width)
+    return format(value, spec) if math.isfinite(value) else "nan".rjust(width)

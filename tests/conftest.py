@@ -32,7 +32,7 @@ COARSE = ["mesh.size=0.02", "mesh.tread_size=0.02", "output.probes=[]", "output.
 
 def simulation(*overrides: str) -> Simulation:
     """A Simulation of the default scene with the coarse mesh and the given overrides."""
-    return Simulation(load_scene(None, COARSE + list(overrides)), MPI.COMM_WORLD)
+    return Simulation.from_scene(load_scene(None, COARSE + list(overrides)), MPI.COMM_WORLD)
 
 
 def annulus_mass(sim: Simulation) -> float:

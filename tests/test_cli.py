@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from conftest import COARSE, ROOT, SUBPROCESS_ENV
+from conftest import COARSE, SUBPROCESS_ENV
 from fenics_rolling.scene import MODEL_KINDS
 
 pytestmark = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own processes")

@@ -1,4 +1,4 @@
-"""Tests of fenics_rolling.compare and ``fenics-rolling compare`` on synthetic run folders
+"""Tests of fenics_rolling.post.compare and ``fenics-rolling compare`` on synthetic run folders
 (pure Python, no dolfinx).
 
 The reference has z1 = V t; the other runs add A sin(OMEGA t) and use another dt, so that their
@@ -19,13 +19,15 @@ import numpy as np
 import pytest
 
 from fenics_rolling.cli import EXIT_BAD_INPUT, main
-from fenics_rolling.compare import FILES, compare_runs, differences, load_runs
+from fenics_rolling.post.compare import compare_runs, differences, load_runs
 
 V = 0.5  # m/s: z1 = V t
 A = 1e-3  # m: amplitude of the z1 perturbation
 OMEGA = 4.0 * math.pi  # rad/s: period 0.5 s
 SETTLE = 0.25  # s: end of the settle phase
 DT_REF, DT_WAVY, DT_SHORT = 0.005, 0.002, 0.004
+#: What ``--out`` receives.
+FILES = ["comparison.csv", "comparison.md", "differences.png", "overlay.png"]
 COLUMNS = ("t", "phase", "z1", "v1", "slip_velocity", "normal_force", "tangential_force",
            "friction_ratio", "energy_residual", "dt")
 
@@ -140,12 +142,19 @@ def test_reference_row_is_exactly_zero(compared) -> None:
 
 def test_files_are_written(compared) -> None:
     result, out = compared
-    assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
-    with open(out / "comparison.csv") as f:
+    assert sorted(p.name for p in out.iterdir()) == FILES
+    written = ("comparison.csv", "comparison.md", "overlay.png", "differences.png")
+    assert result["files"] == [str(out / name) for name in written]
+    with open(out / "comparison.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     assert [r["run"] for r in rows] == ["ref", "wavy", "short"]
-    assert list(rows[0]) == list(result["rows"][0])
-    assert float(rows[1]["max_abs_d_z1"]) == result["rows"][1]["max_abs_d_z1"]
+    assert list(rows[0])[:4] == ["run", "path", "kind", "status"]
+    assert list(rows[0])[-3:] == ["final_speed", "d_final_speed", "final_energy_residual"]
+    # every number at full precision (str of the float), a missing one as an empty cell
+    for row, returned in zip(rows, result["rows"]):
+        assert row == {k: "" if v is None else str(v) for k, v in returned.items()}
+    assert float(rows[1]["max_abs_d_z1"]) == pytest.approx(A, abs=DT_WAVY**2 * A * OMEGA**2 / 8)
+    assert rows[1]["path"] == str((out.parent / "wavy").resolve())
     text = (out / "comparison.md").read_text()
     assert "Reference: **ref**" in text and "t = 0.255–1.25 s" in text
     assert "speed-up" in text and "max \\|ΔF_N\\| (N/m)" in text
@@ -220,7 +229,7 @@ def test_cli_refuses_existing_output_without_force(tmp_path, capsys) -> None:
     assert main(["compare", str(ref), "--out", str(out), "--force"]) == 0
     captured = capsys.readouterr()
     assert captured.err == "" and captured.out.count("\n") == 1 and str(out) in captured.out
-    assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
+    assert sorted(p.name for p in out.iterdir()) == FILES
 
 
 def test_cli_other_bad_input(tmp_path, capsys) -> None:

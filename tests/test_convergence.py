@@ -17,7 +17,6 @@ with a fixed settle damping, so that every run integrates the same equations.
 import math
 
 import numpy as np
-import pytest
 
 from conftest import simulation
 

@@ -15,7 +15,7 @@ def test_default_scene_runs_in_the_papers_regime():
     scene = load_scene()
     assert scene.friction.regularisation_velocity == 1e-4
     assert scene.friction.coefficient == 1.0
-    sim = Simulation(scene, MPI.COMM_WORLD)
+    sim = Simulation.from_scene(scene, MPI.COMM_WORLD)
     sim.run()
     assert sim.status == "completed"
     # robust at the paper's parameters: no step had to be retried

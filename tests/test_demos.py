@@ -15,9 +15,14 @@ ENV = dict(SUBPROCESS_ENV, CI="1")
 pytestmark = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own processes")
 
 
-def test_every_demo_is_listed():
-    assert DEMOS, "no demos found"
-    assert all(p.name.startswith("demo_") for p in DEMOS)
+def test_demos_are_the_short_literate_scripts_and_documented():
+    """demos/ holds the literate demos only (every script in it is run below; the parameter
+    studies live in studies/), each short enough to read and named in the README."""
+    scripts = sorted((ROOT / "demos").glob("*.py"))
+    assert scripts == DEMOS and len(DEMOS) >= 4
+    readme = (ROOT / "README.md").read_text()
+    assert [p.name for p in DEMOS if f"demos/{p.name}" not in readme] == []
+    assert [p.name for p in DEMOS if len(p.read_text().splitlines()) > 150] == []
 
 
 @pytest.mark.parametrize("ranks", [1, 2])

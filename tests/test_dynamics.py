@@ -9,7 +9,7 @@ import pytest
 from conftest import annulus_mass, annulus_polar_inertia, column, simulation, slope
 
 #: The kinds these closed forms hold for: "linear" turns its stress with the body only to first
-#: order (tests/test_linearised.py shows where it departs). The corotational kind's projection
+#: order (tests/test_models.py shows where it departs). The corotational kind's projection
 #: keeps the moment of its internal forces zero, so the free spin checks it too.
 KINDS = ("nonlinear", "linear-corotational")
 
@@ -129,7 +129,7 @@ def test_free_spin_keeps_angular_momentum(kind):
     assert sim.rows[-1]["alpha"] > 2.0 * math.pi * 0.95   # one revolution
     assert body.angular_momentum == pytest.approx(L0, rel=1e-4)
     # energy went into damping the breathing mode ...
-    assert sim.audit.viscous > 0.0
+    assert sim.series.audit.viscous > 0.0
     # ... but the rotation spins on: the best-fit angle turns at the rate L / I_c (two
     # independent measures, the angle from positions, L / I_c from velocities), slowed only by
     # the centrifugal stretch of I_c
@@ -149,7 +149,7 @@ def test_push_starts_with_the_consistent_acceleration():
     sim.settle()
     p = sim.problem
     mass = p.wheel_mass
-    a_x = p._vectors["x"].dot(p.a_n.vector) / mass
+    a_x = p.body.vectors["x"].dot(p.a_n.vector) / mass
     F_T = p.scalar("tangential_force")
     assert abs(F_T) > 0.5 * sim.weight          # the push makes the patch slide
     assert a_x == pytest.approx(F_T / mass, rel=1e-3)

@@ -8,7 +8,7 @@ import ufl
 from dolfinx import fem, mesh
 from mpi4py import MPI
 
-from fenics_rolling import contact, kinematics, materials
+from fenics_rolling.physics import contact, kinematics, materials
 
 MSH = mesh.create_unit_square(MPI.COMM_SELF, 1, 1)
 

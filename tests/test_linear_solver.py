@@ -17,7 +17,9 @@ from dolfinx import fem, mesh
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from fenics_rolling import compat, geometry, kinematics, materials, solver
+from fenics_rolling import compat, geometry
+from fenics_rolling.physics import kinematics, materials
+from fenics_rolling.solvers import snes as solver
 
 RHO, YOUNG, NU, DT, BETA = 1100.0, 5e6, 0.3, 2e-3, 0.25
 LMBDA, MU = YOUNG * NU / ((1 + NU) * (1 - 2 * NU)), YOUNG / (2 * (1 + NU))

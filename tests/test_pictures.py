@@ -1,4 +1,5 @@
-"""Pictures of the wheel: the von Mises stress against closed forms, and the drawn files.
+"""Pictures of the wheel: the fields and the von Mises stress against closed forms
+(``post.fields``), and the drawn files (``post.pictures``).
 
 The stress tests use two hand-made Triangle_6 cells; the drawing tests one short coarse run and
 check the pixels: a white background, the wheel as a filled, coloured annulus above a black
@@ -18,7 +19,8 @@ import sys
 import numpy as np
 import pytest
 
-from fenics_rolling import pictures
+from fenics_rolling.post import fields as wheel_fields
+from fenics_rolling.post import pictures
 
 YOUNG, NU = 5.0e6, 0.3
 EDGES = ((0, 1), (1, 2), (2, 0))
@@ -86,7 +88,7 @@ def uniaxial_von_mises(e: float) -> float:
 def test_rigid_rotation_is_stress_free(mesh):
     points, cells = mesh
     u = homogeneous(points, rotation(0.7))
-    vm = pictures.von_mises(points, cells, u, YOUNG, NU)
+    vm = wheel_fields.von_mises(points, cells, u, YOUNG, NU)
     assert vm.shape == (len(cells),)
     np.testing.assert_allclose(vm, 0.0, atol=1e-9 * YOUNG)
 
@@ -96,7 +98,7 @@ def test_rigid_rotation_is_stress_free(mesh):
 def test_uniaxial_stretch(mesh, e):
     points, cells = mesh
     u = homogeneous(points, np.diag([1 + e, 1.0]))
-    vm = pictures.von_mises(points, cells, u, YOUNG, NU)
+    vm = wheel_fields.von_mises(points, cells, u, YOUNG, NU)
     np.testing.assert_allclose(vm, uniaxial_von_mises(e), rtol=1e-10)
 
 
@@ -110,7 +112,7 @@ def test_simple_shear():
     F = np.array([[1.0, g], [0.0, 1.0]])
     sigma = F @ S @ F.T
     expected = closed_form_von_mises(sigma[0, 0], sigma[1, 1], lmbda * tr, sigma[0, 1])
-    vm = pictures.von_mises(points, cells, homogeneous(points, F), YOUNG, NU)
+    vm = wheel_fields.von_mises(points, cells, homogeneous(points, F), YOUNG, NU)
     np.testing.assert_allclose(vm, expected, rtol=1e-10)
 
 
@@ -118,7 +120,7 @@ def test_rotation_after_stretch_keeps_von_mises():
     """Frame indifference: x = Q diag(1 + e, 1) X has the stress of the stretch alone."""
     points, cells = CURVED
     F = rotation(-1.1) @ np.diag([1.1, 1.0])
-    vm = pictures.von_mises(points, cells, homogeneous(points, F), YOUNG, NU)
+    vm = wheel_fields.von_mises(points, cells, homogeneous(points, F), YOUNG, NU)
     np.testing.assert_allclose(vm, uniaxial_von_mises(0.1), rtol=1e-10)
 
 
@@ -126,7 +128,7 @@ def test_shape_gradients_sum_to_zero_and_reproduce_linears():
     """sum_a dN_a = 0 and sum_a X_a (x) dN_a = I on the reference triangle, anywhere."""
     ref, _ = p2_mesh([(0, 0), (1, 0), (0, 1)], [(0, 1, 2)])
     for r, s in ((1 / 3, 1 / 3), (0.1, 0.7), (0.0, 0.0)):
-        dN = pictures.p2_shape_gradients(r, s)
+        dN = wheel_fields.p2_shape_gradients(r, s)
         np.testing.assert_allclose(dN.sum(axis=0), 0.0, atol=1e-14)
         np.testing.assert_allclose(ref.T @ dN, np.eye(2), atol=1e-14)
 
@@ -147,12 +149,12 @@ def run_folder(tmp_path_factory):
 
 
 def test_read_fields(run_folder):
-    fields = pictures.read_fields(run_folder)
+    fields = wheel_fields.read_fields(run_folder)
     xdmf = (run_folder / "fields.xdmf").read_text()
     expected = sorted({float(v) for v in re.findall(r'<Time Value="([^"]+)"', xdmf)})
     np.testing.assert_allclose(fields.times, expected, rtol=0, atol=1e-12)
     assert fields.points.shape[1] == 2 and fields.cells.shape[1] == 6
-    settle, drive = pictures.phase_times(run_folder, fields)
+    settle, drive = wheel_fields.phase_times(run_folder, fields)
     # the settle phase lasts until the wheel is at rest, at least time.settle_time
     with open(run_folder / "timeseries.csv") as f:
         rows = [line.split(",")[:2] for line in f.readlines()[1:]]
@@ -160,12 +162,12 @@ def test_read_fields(run_folder):
     assert settle_end >= 0.1 - 1e-12
     assert np.all(settle <= settle_end) and np.all(drive > settle_end)
     assert len(settle) + len(drive) == len(fields.times) and len(drive) == 4
-    assert pictures.default_times(run_folder, fields) == [settle[-1], drive[2], drive[-1]]
+    assert wheel_fields.default_times(run_folder, fields) == [settle[-1], drive[2], drive[-1]]
     state = fields.at(drive[-1] + 1e-6)
     assert state.time == drive[-1]
     assert state.displacement.shape == state.velocity.shape == fields.points.shape
     # the stored pressure is the bedding law p_n = k max(level - y, 0) at the nodes
-    info = pictures.read_run_info(run_folder)
+    info = wheel_fields.read_run_info(run_folder)
     k = json.loads((run_folder / "run.json").read_text())["scene"]["bedding"]["modulus"]
     y = fields.points[:, 1] + state.displacement[:, 1]
     np.testing.assert_allclose(state.pressure, k * np.maximum(info.level - y, 0.0),
@@ -215,8 +217,8 @@ def rendered(run_folder, tmp_path_factory):
 def test_render_wheel(run_folder, rendered):
     iio = pytest.importorskip("imageio.v3")
     out, paths = rendered
-    fields = pictures.read_fields(run_folder)
-    times = pictures.default_times(run_folder, fields)
+    fields = wheel_fields.read_fields(run_folder)
+    times = wheel_fields.default_times(run_folder, fields)
     expected = [out / f"wheel_{kind}_t{t:.4f}.png" for t in times
                 for kind in ("von_mises", "pressure")]
     assert paths == expected and all(p.is_file() for p in paths)
@@ -232,6 +234,19 @@ def test_render_wheel_snaps_to_output_times(run_folder, tmp_path):
     pytest.importorskip("pyvista")
     paths = pictures.render_wheel(run_folder, tmp_path, times=[0.1301], window_size=(300, 240))
     assert [p.name for p in paths] == ["wheel_von_mises_t0.1300.png", "wheel_pressure_t0.1300.png"]
+
+
+def test_draws_in_a_child_process_once_dolfinx_is_imported(run_folder, tmp_path, monkeypatch):
+    """With dolfinx in sys.modules the drawing runs in a fresh interpreter that imports the
+    package from this source tree; it writes the same files."""
+    pytest.importorskip("pyvista")
+    import types
+
+    monkeypatch.setitem(sys.modules, "dolfinx", sys.modules.get("dolfinx")
+                        or types.ModuleType("dolfinx"))
+    paths = pictures.render_wheel(run_folder, tmp_path, times=[0.1301], window_size=(300, 240))
+    assert [p.name for p in paths] == ["wheel_von_mises_t0.1300.png", "wheel_pressure_t0.1300.png"]
+    assert all(p.stat().st_size > 1000 for p in paths)
 
 
 def test_animate_drive(run_folder, tmp_path):
@@ -259,23 +274,23 @@ def test_stopped_run(run_folder, tmp_path):
 
     folder = tmp_path / "stopped"
     shutil.copytree(run_folder, folder)
-    full = pictures.read_fields(run_folder)
+    full = wheel_fields.read_fields(run_folder)
     with h5py.File(folder / "fields.h5", "a") as h5:
         for name in ("velocity", "contact_pressure"):
             del h5[f"Function/{name}/{full.names[-1]}"]
     lines = (folder / "timeseries.csv").read_text().splitlines()
     (folder / "timeseries.csv").write_text("\n".join(lines[:-3] + [lines[-3][:7]]))
-    fields = pictures.read_fields(folder)
+    fields = wheel_fields.read_fields(folder)
     np.testing.assert_array_equal(fields.times, full.times[:-1])
-    settle, drive = pictures.phase_times(folder, fields)
+    settle, drive = wheel_fields.phase_times(folder, fields)
     assert len(settle) + len(drive) == len(fields.times) and len(drive) == 3
-    assert pictures.default_times(folder, fields)[-1] == fields.times[-1]
+    assert wheel_fields.default_times(folder, fields)[-1] == fields.times[-1]
     (folder / "timeseries.csv").unlink()                      # no phases known: all drive
-    assert len(pictures.phase_times(folder, fields)[1]) == len(fields.times)
+    assert len(wheel_fields.phase_times(folder, fields)[1]) == len(fields.times)
     (folder / "timeseries.csv").write_text("t,phase\n0.0,settle\n9.0,settle\n")
-    assert pictures.default_times(folder, fields) == [fields.times[-1]]
+    assert wheel_fields.default_times(folder, fields) == [fields.times[-1]]
     pytest.importorskip("pyvista")
-    with pytest.raises(pictures.NothingToDraw, match="no field output in the drive phase"):
+    with pytest.raises(wheel_fields.NothingToDraw, match="no field output in the drive phase"):
         pictures.animate_drive(folder, tmp_path)
 
 
@@ -287,14 +302,14 @@ def test_frame_times():
 
 def test_no_fields(tmp_path):
     with pytest.raises(FileNotFoundError, match="no field output"):
-        pictures.read_fields(tmp_path)
+        wheel_fields.read_fields(tmp_path)
 
 
 def test_without_pyvista(monkeypatch, tmp_path):
     """Stresses need no pyvista; drawing says how to install it."""
     monkeypatch.setitem(sys.modules, "pyvista", None)      # makes `import pyvista` fail
     points, cells = SQUARE
-    assert pictures.von_mises(points, cells, np.zeros_like(points), YOUNG, NU).max() == 0.0
+    assert wheel_fields.von_mises(points, cells, np.zeros_like(points), YOUNG, NU).max() == 0.0
     with pytest.raises(RuntimeError, match="pyvista is not installed: run make setup"):
         pictures.render_wheel(tmp_path, tmp_path)
     with pytest.raises(RuntimeError, match="pyvista is not installed"):

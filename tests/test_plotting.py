@@ -13,11 +13,16 @@ from matplotlib.image import imread
 from mpi4py import MPI
 
 from conftest import COARSE
-from fenics_rolling import output, plotting, runner
+from fenics_rolling import output, runner
 from fenics_rolling.cli import main
+from fenics_rolling.post import figures, plotting
 from fenics_rolling.scene import load_scene
 
 pytestmark = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: files and figures")
+
+#: The figures of a 2D run, in the order ``plot_folder`` returns them.
+FIGURE_NAMES = ["fig2_rigid_body.png", "fig3_trajectory.png", "fig4_forces.png", "patch.png",
+                "energy.png"]
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +55,7 @@ def test_figures_draw_the_csv_data(run_folder):
     run = plotting.load_run(run_folder)
     rows = _csv(run_folder / "timeseries.csv")
     t = _column(rows, "t", _drive)
-    fig2 = plotting.figure_rigid_body(run, exaggeration=20.0)
+    fig2 = figures.figure_rigid_body(run, exaggeration=20.0)
     z1_line, deviation_line = fig2.axes[0].lines[:2]
     np.testing.assert_array_equal(z1_line.get_xydata(),
                                   np.column_stack((t, _column(rows, "z1", _drive))))
@@ -60,7 +65,7 @@ def test_figures_draw_the_csv_data(run_folder):
                                rtol=0, atol=1e-12)
     np.testing.assert_array_equal(fig2.axes[1].lines[0].get_ydata(),
                                   _column(rows, "slip_velocity", _drive))
-    fig4 = plotting.figure_forces(run)
+    fig4 = figures.figure_forces(run)
     np.testing.assert_array_equal(
         fig4.axes[0].lines[0].get_xydata(),
         np.column_stack((_column(rows, "tangential_force", _drive),
@@ -69,20 +74,26 @@ def test_figures_draw_the_csv_data(run_folder):
         fig4.axes[1].lines[0].get_xydata(),
         np.column_stack((_column(rows, "slip_velocity", _drive),
                          _column(rows, "friction_ratio", _drive))))
-    energy = plotting.figure_energy(run)
+    # the law of Eq. (9) over p_n, written out: mu(s) = -(2 kappa / pi) arctan(s / nu)
+    friction = json.loads((run_folder / "run.json").read_text())["scene"]["friction"]
+    slip, mu = fig4.axes[1].lines[1].get_xydata().T
+    np.testing.assert_allclose(mu, -(2.0 * friction["coefficient"] / np.pi) * np.arctan(
+        slip / friction["regularisation_velocity"]), rtol=1e-14, atol=0.0)
+    assert slip.max() >= np.abs(_column(rows, "slip_velocity", _drive)).max()
+    energy = figures.figure_energy(run)
     np.testing.assert_array_equal(energy.axes[1].lines[0].get_ydata(),
                                   _column(rows, "energy_residual"))
     patch = _csv(run_folder / "patch.csv")
     assert patch, "the run records its patch"
-    fig = plotting.figure_patch(run)
+    fig = figures.figure_patch(run)
     stick = fig.axes[1].collections[1].get_offsets()          # the lower panel's stick points
-    sign = plotting.direction(run)                             # leading edge up
+    sign = figures.direction(run)                             # leading edge up
     expected = np.array([[float(r["t"]), sign * float(r["x_rel"])] for r in patch
                          if r["stick"] == "1"])
     np.testing.assert_array_equal(np.asarray(stick), expected.reshape(-1, 2))
     probes = _csv(run_folder / "probes.csv")
-    mine = [r for r in probes if r["probe"] == str(plotting.tread_probe(run))]
-    path = plotting.figure_trajectory(run).axes[0].lines[0].get_xydata()
+    mine = [r for r in probes if r["probe"] == str(figures.tread_probe(run))]
+    path = figures.figure_trajectory(run).axes[0].lines[0].get_xydata()
     tp = _column(mine, "t")
     np.testing.assert_allclose(path[:, 0], _column(mine, "x") - np.interp(
         tp, _column(rows, "t"), _column(rows, "z1")), rtol=0, atol=1e-15)
@@ -90,16 +101,23 @@ def test_figures_draw_the_csv_data(run_folder):
 
 def test_every_figure_is_written_and_not_blank(run_folder):
     """Each PNG exists and has real content: many distinct pixel values, not a flat image."""
-    files, _ = plotting.plot_folder(run_folder, pictures=False)
-    assert [f.name for f in files] == list(plotting.FIGURES)
+    files, note = plotting.plot_folder(run_folder, pictures=False)
+    assert files == [run_folder / "figures" / name for name in FIGURE_NAMES] and note == ""
+    assert sorted(p.name for p in (run_folder / "figures").iterdir()) == sorted(FIGURE_NAMES)
     for f in files:
         image = imread(f)[..., :3]
         assert image.std() > 0.05, f.name
         assert len(np.unique(image.reshape(-1, 3), axis=0)) > 50, f.name
     report = (run_folder / "report.md").read_text()
-    for f in files:
-        assert f"figures/{f.name}" in report
-    assert "final speed" in report and (run_folder / "report.html").exists()
+    assert [line for line in report.splitlines() if line.startswith("![")] == [
+        f"![{pathlib.Path(name).stem}](figures/{name})" for name in FIGURE_NAMES]
+    # the key numbers are the run's: its last row and its run.json
+    last = _csv(run_folder / "timeseries.csv")[-1]
+    assert f"| final speed v̄₁ | {float(last['v1']):.4g} | m/s |" in report
+    assert f"| time reached | {float(last['t']):.4g} | s |" in report
+    meta = json.loads((run_folder / "run.json").read_text())
+    assert f"| status | {meta['status']} |" in report
+    assert f"<td>{float(last['v1']):.4g}</td>" in (run_folder / "report.html").read_text()
 
 
 def _synthetic_run(folder: pathlib.Path, speed: float, stick_ahead: bool) -> None:
@@ -133,12 +151,12 @@ def test_patch_map_finds_the_stick_zone_where_it_is_put(tmp_path, speed, stick_a
     mean xi of the sticking nodes = +-0.6 exactly (nodes at xi = 0.2, ..., 1.0)."""
     _synthetic_run(tmp_path / "run", speed, stick_ahead)
     run = plotting.load_run(tmp_path / "run")
-    zone = plotting.adhesion_zone(run)
+    zone = figures.adhesion_zone(run)
     assert zone["stick_fraction"] == pytest.approx(5.0 / 11.0)
     assert zone["mean_xi_stick"] == pytest.approx(0.6 if leading else -0.6, abs=1e-12)
     assert zone["leading_half" if leading else "trailing_half"] == 1.0
     # the map draws the stick zone on the leading side's half (up) when it leads
-    stick = np.asarray(plotting.figure_patch(run).axes[1].collections[1].get_offsets())
+    stick = np.asarray(figures.figure_patch(run).axes[1].collections[1].get_offsets())
     assert np.all(stick[:, 1] > 0.0) == leading and np.all(stick[:, 1] < 0.0) == (not leading)
 
 
@@ -158,9 +176,13 @@ def test_plot_reads_a_stopped_run(run_folder, tmp_path, status, capsys):
         (folder / name).write_text(text)
     assert main(["plot", str(folder), "--no-pictures"]) == 0
     assert "report" in capsys.readouterr().out
-    for name in plotting.FIGURES:
+    for name in FIGURE_NAMES:
         assert (folder / "figures" / name).stat().st_size > 1000
-    assert "interrupted" in (folder / "report.md").read_text() or status == "diverged"
+    report = (folder / "report.md").read_text()
+    assert f"| status | {meta['status']} |" in report
+    # the cut last row is left out: the time reached is the last whole row's
+    whole = (folder / "timeseries.csv").read_text().splitlines()[-2]
+    assert f"| time reached | {float(whole.split(',')[0]):.4g} | s |" in report
 
 
 def test_plot_bad_input_is_one_line(tmp_path, capsys):

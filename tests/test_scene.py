@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import math
 import tomllib
 from pathlib import Path
 
@@ -14,7 +13,6 @@ from fenics_rolling.scene import (
     SECTIONS,
     Scene,
     SceneError,
-    Time,
     load_scene,
     scene_to_dict,
     scene_to_toml,
@@ -43,25 +41,6 @@ def test_default_scene_loads() -> None:
     assert scene.output.fields is True
     assert scene.solver.snes_type == "auto"
     assert scene.reference_centre == (0.0, 0.3)
-
-
-def test_auto_solvers_resolve_by_dimension_and_size() -> None:
-    """solver.snes_type/linear_solver = "auto": the condensed solver in 2D and for small 3D
-    meshes, Newton with GAMG from GAMG_FROM_DOFS dofs on in 3D; an explicit choice is kept."""
-    from fenics_rolling.scene import GAMG_FROM_DOFS, linear_solver, nonlinear_solver
-
-    flat, solid = load_scene(None), load_scene(None, ["mesh.dim=3"])
-    big = 10 * GAMG_FROM_DOFS
-    assert nonlinear_solver(flat, big) == "condensed"
-    assert nonlinear_solver(solid, GAMG_FROM_DOFS - 1) == "condensed"
-    assert nonlinear_solver(solid, GAMG_FROM_DOFS) == "newtonls"
-    assert linear_solver(flat, 10 * GAMG_FROM_DOFS) == "lu"
-    assert linear_solver(solid, GAMG_FROM_DOFS - 1) == "lu"
-    assert linear_solver(solid, GAMG_FROM_DOFS) == "gamg"
-    chosen = load_scene(None, ["mesh.dim=3", "solver.snes_type=condensed",
-                               "solver.linear_solver=lu"])
-    assert nonlinear_solver(chosen, big) == "condensed"
-    assert linear_solver(chosen, 10 * GAMG_FROM_DOFS) == "lu"
 
 
 def test_default_toml_is_complete_and_commented() -> None:
@@ -278,72 +257,32 @@ def test_lame_constants() -> None:
     material = load_scene(None, overrides).material
     assert material.lame_mu == pytest.approx(1.0)
     assert material.lame_lambda == pytest.approx(1.5)
+    from fenics_rolling.physics.materials import lame_constants
+
+    assert (material.lame_lambda, material.lame_mu) == lame_constants(2.6, 0.3)
 
 
-@pytest.mark.parametrize("integrator", ["generalized-alpha", "newmark"])
-def test_parameters_at_rho_inf_one(integrator: str) -> None:
-    time = dataclasses.replace(load_scene().time, integrator=integrator, rho_inf=1.0)
-    alpha_m, alpha_f, beta, gamma = time.genalpha_parameters()
-    expected = 0.5 if integrator == "generalized-alpha" else 0.0
-    assert alpha_m == pytest.approx(expected)
-    assert alpha_f == pytest.approx(expected)
-    assert beta == pytest.approx(0.25)
-    assert gamma == pytest.approx(0.5)
+def test_every_key_declares_its_unit_and_check() -> None:
+    """Each field carries its unit (scene_to_toml's comment) and the check that validates it."""
+    for cls in SECTIONS.values():
+        for f in dataclasses.fields(cls):
+            assert isinstance(f.metadata["unit"], str) and f.metadata["unit"], f.name
+            assert callable(f.metadata["check"]), f.name
+    assert {f.name: f.metadata["unit"] for f in dataclasses.fields(SECTIONS["loads"])}[
+        "moment"] == "N m/m"
 
 
-@pytest.mark.parametrize("rho_inf", [0.0, 0.3, 0.8, 1.0])
-def test_chung_hulbert_relations(rho_inf: float) -> None:
-    time: Time = dataclasses.replace(load_scene().time, rho_inf=rho_inf)
-    alpha_m, alpha_f, beta, gamma = time.genalpha_parameters()
-    assert alpha_m == pytest.approx((2.0 * rho_inf - 1.0) / (rho_inf + 1.0))
-    assert alpha_f == pytest.approx(rho_inf / (rho_inf + 1.0))
-    assert gamma == pytest.approx(0.5 - alpha_m + alpha_f)
-    assert beta == pytest.approx(0.25 * (1.0 - alpha_m + alpha_f) ** 2)
-    # Unconditional stability and second-order accuracy conditions of Chung & Hulbert (1993).
-    assert alpha_m <= alpha_f <= 0.5
-    assert beta >= 0.25 + 0.5 * (alpha_f - alpha_m)
-
-
-@pytest.mark.parametrize("rho_inf", [0.0, 0.5, 1.0])
-def test_newmark_family(rho_inf: float) -> None:
-    time = dataclasses.replace(load_scene().time, integrator="newmark", rho_inf=rho_inf)
-    alpha_m, alpha_f, beta, gamma = time.genalpha_parameters()
-    assert (alpha_m, alpha_f) == (0.0, 0.0)
-    assert gamma >= 0.5
-    assert beta == pytest.approx(0.25 * (gamma + 0.5) ** 2)
-    assert math.isclose(gamma, (3.0 - rho_inf) / (2.0 * (1.0 + rho_inf)))
-
-
-def _amplification(parameters, omega_dt: float):
-    """Amplification matrix of (u, dt v, dt^2 a) over one step of u'' + omega^2 u = 0 for the
-    scheme (alpha_m, alpha_f, beta, gamma) as the forms implement it: inertia at n+1-alpha_m,
-    stiffness at n+1-alpha_f, Newmark updates."""
-    import numpy as np
-
-    alpha_m, alpha_f, beta, gamma = parameters
-    w2 = omega_dt**2
-    # unknowns x_{n+1} = (u, V = dt v, A = dt^2 a); rows: equation of motion, u update, v update
-    lhs = np.array([[w2 * (1 - alpha_f), 0.0, 1 - alpha_m],
-                    [1.0, 0.0, -beta],
-                    [0.0, 1.0, -gamma]])
-    rhs = np.array([[-w2 * alpha_f, 0.0, -alpha_m],
-                    [1.0, 1.0, 0.5 - beta],
-                    [0.0, 1.0, 1.0 - gamma]])
-    return np.linalg.solve(lhs, rhs)
-
-
-@pytest.mark.parametrize("integrator", ["generalized-alpha", "newmark"])
-@pytest.mark.parametrize("rho_inf", [0.0, 0.5, 0.8, 1.0])
-def test_integrator_spectral_radius(integrator: str, rho_inf: float) -> None:
-    """The scheme's spectral radius is rho_inf at omega dt -> infinity (the meaning of the
-    key), stays <= 1 for every omega dt (unconditional stability), and -> 1 as omega dt -> 0
-    (no dissipation of resolved motion). Checked on the amplification matrix, not on the
-    parameter formulas."""
-    import numpy as np
-
-    time = dataclasses.replace(load_scene().time, integrator=integrator, rho_inf=rho_inf)
-    parameters = time.genalpha_parameters()
-    radius = lambda x: max(abs(np.linalg.eigvals(_amplification(parameters, x))))  # noqa: E731
-    assert radius(1e6) == pytest.approx(rho_inf, abs=1e-3)   # O(1/(omega dt)) from the limit
-    assert all(radius(x) <= 1.0 + 1e-12 for x in np.logspace(-3, 4, 60))
-    assert radius(1e-3) == pytest.approx(1.0, abs=1e-6)
+@pytest.mark.parametrize(("overrides", "message"), [
+    (["mesh.degree=3", "mesh.tread_size=0.05"], "mesh.tread_size = 0.05: must be <= mesh.size"),
+    (["mesh.dim=4", "mesh.tread_size=0"], "mesh.tread_size = 0.0: must be > 0"),
+    (["time.settle_time=0", "time.dt_min=0.01"], "time.dt_min = 0.01: must be <= time.dt"),
+    (["time.dt=0", "time.initial_speed=nan"], "time.initial_speed = nan: must be a finite"),
+    (["time.settle_damping=fast", "time.rho_inf=2"], "time.rho_inf = 2.0: must be in [0, 1]"),
+    (["wheel.hub_radius=0.4", "wheel.width=0"], "wheel.width = 0.0: must be > 0"),
+])
+def test_first_error_reported(overrides: list[str], message: str) -> None:
+    """With several invalid keys in a section the first one in the order of the checks (not
+    always the order of the keys) is reported."""
+    with pytest.raises(SceneError) as info:
+        load_scene(None, overrides)
+    assert str(info.value).startswith(message)

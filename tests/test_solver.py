@@ -18,7 +18,7 @@ def test_each_scene_gets_its_own_snes_settings(order):
     for sim, tolerance, limit in ((first, 1e-6, 25), (second, 1e-9, 17)):
         rtol, atol, stol, max_it = sim.solver.snes.getTolerances()
         assert sim.solver.type == sim.scene.solver.snes_type
-        assert atol == pytest.approx(tolerance * sim.force_scale, rel=1e-12)
+        assert atol == pytest.approx(tolerance * sim.problem.force_scale, rel=1e-12)
         assert max_it == limit and stol == 0.0
 
 

@@ -1,7 +1,7 @@
-"""demos/stability_map.py --smoke: it runs, writes its CSVs and charts, and classifies a stable
-and an unstable step correctly.
+"""studies/stability_map.py --smoke: it runs, writes its CSVs and charts, and classifies a stable
+and an unstable step correctly; bad input is refused before any case runs.
 
-The smoke study (see the script's "Grid designs") runs the default wheel on a very coarse mesh:
+The smoke study (see the script's grid designs) runs the default wheel on a very coarse mesh:
 in the friction map, the nonlinear kind with generalised-alpha at the default nu = 1e-4 m/s and
 the default step dt = 2e-3 s, which must converge with a closed energy audit, and at
 dt = 1.6e-2 s with the adaptive halving off. There the end-of-step velocities of the stiff
@@ -11,7 +11,6 @@ against 0.004 at 2e-3 s), so it must not be classified converged. The whole modu
 """
 
 import csv
-import importlib.util
 import json
 import subprocess
 import sys
@@ -20,21 +19,29 @@ import pytest
 from mpi4py import MPI
 
 from conftest import ROOT, SUBPROCESS_ENV
+from fenics_rolling import study
 
-SCRIPT = ROOT / "demos" / "stability_map.py"
+SCRIPT = ROOT / "studies" / "stability_map.py"
 ENV = SUBPROCESS_ENV
+#: The columns the script documents for stability.csv.
+COLUMNS = ["map", "kind", "integrator", "dt", "parameter", "value", "status", "class",
+           "snes_type", "fallbacks", "retries", "steps", "mean_iterations", "max_iterations",
+           "wall_time", "ms_per_step", "t_end", "stop_phase", "energy_measure",
+           "energy_residual_fraction", "kinetic_excess", "energy_scale", "chatter", "folder",
+           "message"]
+#: The maps' scene keys.
+PARAMETERS = {"regularisation_velocity": "friction.regularisation_velocity",
+              "bedding_modulus": "bedding.modulus", "young_modulus": "material.young_modulus"}
+#: The smoke grid as the script documents it: (map, kind, integrator, dt, value).
+SMOKE_GRID = {
+    ("regularisation_velocity", "nonlinear", "generalized-alpha", 2e-3, 1e-4),
+    ("regularisation_velocity", "nonlinear", "generalized-alpha", 1.6e-2, 1e-4),
+    ("bedding_modulus", "linear-corotational", "generalized-alpha", 2e-3, 1e8),
+    ("young_modulus", "linear", "newmark", 2e-3, 5e6),
+}
+CLASSES = {"converged", "energy blow-up", "diverged", "error"}
 
 pytestmark = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own processes")
-
-
-def _script_module():
-    """The script as a module (for its column names and grid), without running it."""
-    if "stability_map" not in sys.modules:
-        spec = importlib.util.spec_from_file_location("stability_map", SCRIPT)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules["stability_map"] = module    # its dataclasses look their module up
-        spec.loader.exec_module(module)
-    return sys.modules["stability_map"]
 
 
 def _run(*args, timeout=300):
@@ -45,6 +52,10 @@ def _run(*args, timeout=300):
 def _rows(path):
     with open(path, newline="") as f:
         return list(csv.DictReader(f))
+
+
+def _scene(folder):
+    return json.loads((folder / "run.json").read_text())["scene"]
 
 
 @pytest.fixture(scope="module")
@@ -66,35 +77,41 @@ def test_smoke_runs(smoke):
         if name.endswith(".png"):
             assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
             assert path.stat().st_size > 10_000, f"{name} looks blank"
+    summary = (out / "summary.txt").read_text()
+    assert summary in result.stdout
+    assert "stability map (smoke): 4 cases;" in summary and "validity angle" in summary
 
 
 def test_stability_csv(smoke):
-    """One row per case of the smoke grid, the documented columns, values that parse."""
+    """One row per case of the documented smoke grid and columns; each run used its row's
+    step and value, with the halving off."""
     out, result = smoke
     assert result.returncode == 0, result.stderr[-3000:]
-    module = _script_module()
     rows = _rows(out / "stability.csv")
     with open(out / "stability.csv", newline="") as f:
-        header = next(csv.reader(f))
-    assert tuple(header) == module.COLUMNS
-    expected = module.map_cases(module.MODES["smoke"])
-    assert len(rows) == len(expected)
+        assert next(csv.reader(f)) == COLUMNS
+    assert len(rows) == len(SMOKE_GRID)
     assert {(r["map"], r["kind"], r["integrator"], float(r["dt"]), float(r["value"]))
-            for r in rows} == {(c.parameter, c.kind, c.integrator, c.dt, c.value)
-                               for c in expected}
+            for r in rows} == SMOKE_GRID
     for r in rows:
-        assert r["class"] in module.CLASSES
-        assert r["parameter"] == module.PARAMETERS[r["map"]][0]
+        assert r["class"] in CLASSES
+        assert r["parameter"] == PARAMETERS[r["map"]]
         assert int(float(r["retries"])) == 0          # halving is off in the map runs
         assert float(r["wall_time"]) > 0
-        assert (out / r["folder"] / "run.json").is_file()
-        assert not (out / r["folder"] / "patch.csv").exists()
-        # the run really used the map's step and value
-        scene = json.loads((out / r["folder"] / "run.json").read_text())["scene"]
+        folder = out / r["folder"]
+        assert (folder / "run.json").is_file() and (folder / "timeseries.csv").is_file()
+        assert not (folder / "patch.csv").exists() and not (folder / "probes.csv").exists()
+        # the run really used the map's kind, integrator, step and value
+        scene = _scene(folder)
         section, key = r["parameter"].split(".")
         assert scene[section][key] == pytest.approx(float(r["value"]))
         assert scene["time"]["dt"] == scene["time"]["dt_min"] == pytest.approx(float(r["dt"]))
+        assert (scene["model"]["kind"], scene["time"]["integrator"]) == (r["kind"],
+                                                                          r["integrator"])
         assert scene["solver"]["max_retries"] == 0
+        assert scene["mesh"]["size"] == 0.06 and scene["time"]["drive_time"] == 0.1
+        if r["status"] == "completed":      # the settle (>= 0.1 s, until at rest) and the drive
+            assert r["stop_phase"] == "drive" and float(r["t_end"]) >= 0.2 - 1e-9
 
 
 def test_stable_and_unstable_steps(smoke):
@@ -117,18 +134,24 @@ def test_stable_and_unstable_steps(smoke):
 
 
 def test_linear_rotation_outputs(smoke):
-    """A row per moment with the run's validity angle; the error curves are non-negative."""
+    """A row per moment of the smoke mode (1450 N m/m), both runs made with that moment and the
+    axle force scaled like it, with their kinds; the run's validity angle; error curves >= 0."""
     out, result = smoke
     assert result.returncode == 0, result.stderr[-3000:]
-    module = _script_module()
     rows = _rows(out / "linear_rotation.csv")
-    assert [float(r["moment"]) for r in rows] == list(module.MODES["smoke"].moments)
+    assert [float(r["moment"]) for r in rows] == [1450.0]
     for r in rows:
         assert r["linear_status"] == r["reference_status"] == "completed"
+        assert r["reference"] == "linear-corotational"
         assert float(r["validity_angle"]) > 0
-        assert float(r["axle_force"]) == pytest.approx(-4700.0 * float(r["moment"]) / 1450.0)
+        for kind in ("linear", "linear-corotational"):
+            scene = _scene(out / "cases" / "rotation" / f"{kind}_M{float(r['moment']):g}")
+            assert scene["model"]["kind"] == kind
+            assert scene["loads"]["moment"] == float(r["moment"])
+            assert scene["loads"]["axle_force"] == float(r["axle_force"]) == pytest.approx(
+                -4700.0 * float(r["moment"]) / 1450.0)
     curves = _rows(out / "linear_rotation_curves.csv")
-    assert curves
+    assert curves and {float(c["moment"]) for c in curves} == {1450.0}
     errors = [float(c["error_tangential_force"]) for c in curves
               if c["error_tangential_force"] not in ("", "nan")]
     assert errors and min(errors) >= 0.0
@@ -137,8 +160,50 @@ def test_linear_rotation_outputs(smoke):
 def test_refuses_non_empty_out(smoke):
     """A non-empty --out without --force: one line on stderr, exit 2, no traceback."""
     out, _ = smoke
+    before = sorted(p.name for p in out.iterdir())
     result = _run("--smoke", "--out", str(out), timeout=120)
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
     assert str(out) in result.stderr and "--force" in result.stderr
+    assert sorted(p.name for p in out.iterdir()) == before
+
+
+@pytest.mark.parametrize("args, expected", [
+    (["--set", "friction.regularisation_velocity=-1"],
+     "scene error: friction.regularisation_velocity = -1"),
+    (["--set", "friction.coefficient=0.8", "--set", "solver.bogus=1"],
+     "scene error: unknown key 'solver.bogus'"),
+    # valid on the default scene (settle 0.25 s), not on the smoke cases' 0.1 s settle
+    (["--set", "loads.ramp_time=0.12"],
+     "scene error: case regularisation_velocity/nonlinear_generalized-alpha_dt0.002_0.0001: "
+     "time.settle_time = 0.1: must be >= loads.ramp_time (0.12)"),
+    (["--jobs", "0"], "--jobs 0: must be >= 1"),
+    (["--threshold", "0"], "--threshold and --energy-threshold must be > 0"),
+    (["--reference", "linear"], "argument --reference: invalid choice: 'linear'"),
+])
+def test_bad_input_exits_2_before_any_case_runs(tmp_path, args, expected):
+    """One line ``stability_map: ...`` naming the key, value and what is allowed; exit 2; no
+    output folder."""
+    result = _run("--smoke", "--out", str(tmp_path / "map"), *args, timeout=120)
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.startswith("stability_map: ") and expected in result.stderr, \
+        result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
+    assert not (tmp_path / "map").exists()
+
+
+def test_force_replaces_the_case_folders_and_keeps_other_files(tmp_path, capsys):
+    """``study.prepare_out``: without --force a non-empty folder ends the study (exit 2); with it
+    the earlier case folders go (no stale case of another mode is left) and other files stay."""
+    out = tmp_path / "map"
+    (out / "cases" / "stale").mkdir(parents=True)
+    (out / "notes.txt").write_text("mine\n")
+    with pytest.raises(SystemExit) as stop:
+        study.prepare_out("stability_map", out, force=False)
+    assert stop.value.code == 2
+    assert capsys.readouterr().err.startswith(f"stability_map: output folder '{out}'")
+    assert (out / "cases" / "stale").is_dir()
+    assert study.prepare_out("stability_map", out, force=True) == out
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt"]
+

@@ -4,7 +4,7 @@ import pytest
 
 from conftest import annulus_mass, simulation
 from fenics_rolling.scene import MODEL_KINDS
-from fenics_rolling.simulation import rigid_winkler_half_width
+from fenics_rolling.physics.contact import rigid_winkler_half_width
 
 
 @pytest.mark.mpi

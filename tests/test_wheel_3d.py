@@ -25,7 +25,7 @@ def scaled_loads(width: float, moment: float = 1450.0, axle_force: float = -4700
 
 
 def simulation(*overrides: str) -> Simulation:
-    return Simulation(load_scene(None, list(overrides)), MPI.COMM_WORLD)
+    return Simulation.from_scene(load_scene(None, list(overrides)), MPI.COMM_WORLD)
 
 
 @pytest.mark.mpi

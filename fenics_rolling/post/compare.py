@@ -10,23 +10,22 @@ value that involves one is not compared.
 FOLDER receives ``comparison.csv`` and ``comparison.md`` (one row per run, the reference
 included), ``overlay.png`` (the quantities against t) and ``differences.png`` (their
 differences to the reference against t). Runs that did not complete are compared over what
-they have and flagged. Only numpy, matplotlib and mpi4py are used (no dolfinx); under mpirun
-rank 0 reads and writes and broadcasts the result.
+they have and flagged. The run folders are read with ``fenics_rolling.run_folder`` (a cut
+last row of a stopped run is left out), and only numpy and matplotlib are used (no dolfinx, no
+MPI import); given a communicator, rank 0 reads and writes and broadcasts the result.
 """
 
 from __future__ import annotations
 
-import csv
-import json
 import math
 import pathlib
-import shutil
 from dataclasses import dataclass
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from mpi4py import MPI
+
+from fenics_rolling import run_folder
 
 #: The files written into the output folder.
 FILES = ("comparison.csv", "comparison.md", "overlay.png", "differences.png")
@@ -62,26 +61,20 @@ QUANTITIES = (
     Quantity("tangential_force", "F_T", "F_T", "N/m"),
     Quantity("friction_ratio", "μ̄", r"\bar\mu", ""),
 )
-#: The numeric timeseries.csv columns read (see output.TIMESERIES_COLUMNS).
+#: The numeric timeseries.csv columns a compared run must have (see output.TIMESERIES_COLUMNS).
 COLUMNS = ("t", "v1", "energy_residual") + tuple(q.column for q in QUANTITIES)
 
 
-@dataclass(frozen=True)
-class Run:
-    """One run folder: its name in the tables, its run.json and its time series."""
+@dataclass
+class Run(run_folder.Run):
+    """One run folder (``run_folder.Run``: run.json and the CSV files) and its name in the
+    tables."""
 
-    name: str
-    path: pathlib.Path
-    meta: dict
-    series: dict[str, np.ndarray]
+    name: str = ""
 
     @property
     def kind(self) -> str:
         return _lookup(self.meta, "scene", "model", "kind") or "nonlinear"
-
-    @property
-    def status(self) -> str:
-        return str(self.meta.get("status", "unknown"))
 
     @property
     def label(self) -> str:
@@ -107,39 +100,26 @@ def _number(value) -> float:
     return float(value) if isinstance(value, (int, float)) else math.nan
 
 
-def _read_json(path: pathlib.Path) -> dict:
-    try:
-        meta = json.loads(path.read_text())
-    except (OSError, ValueError) as err:
-        raise CompareError(f"cannot read '{path}': {err}") from None
-    if not isinstance(meta, dict):
-        raise CompareError(f"'{path}' does not hold a JSON object")
-    return meta
-
-
-def _read_series(path: pathlib.Path) -> dict[str, np.ndarray]:
-    """The phase and the numeric ``COLUMNS`` of a timeseries.csv, as arrays."""
-    try:
-        with open(path, newline="") as f:
-            rows = list(csv.DictReader(f))
-    except (OSError, csv.Error, UnicodeDecodeError) as err:
-        raise CompareError(f"cannot read '{path}': {err}") from None
-    header = rows[0].keys() if rows else ()
-    missing = [c for c in ("phase",) + COLUMNS if c not in header]
-    if rows and missing:
+def _checked_series(run: run_folder.Run) -> dict[str, np.ndarray]:
+    """The run's time series, with the phase and the numeric ``COLUMNS`` (empty arrays if it
+    has no row yet) and t increasing."""
+    path = run.folder / run_folder.TIMESERIES
+    if not run.series:
+        return {"phase": np.zeros(0, dtype=str)} | {c: np.zeros(0) for c in COLUMNS}
+    missing = [c for c in ("phase",) + COLUMNS if c not in run.series]
+    if missing:
         raise CompareError(f"'{path}' has no column {', '.join(missing)}")
-    series = {c: np.zeros(len(rows)) for c in COLUMNS}
-    for i, row in enumerate(rows):
-        try:
-            for c in COLUMNS:
-                series[c][i] = float(row[c])
-        except (TypeError, ValueError):
-            raise CompareError(f"'{path}', line {i + 2}: {c} = {row[c]!r} is not a number") \
-                from None
-    series["phase"] = np.array([r["phase"] for r in rows], dtype=str)
-    if np.any(np.diff(series["t"]) <= 0.0):
+    if np.any(np.diff(run.series["t"]) <= 0.0):
         raise CompareError(f"'{path}': t does not increase from row to row")
-    return series
+    return run.series
+
+
+def _load(path: pathlib.Path, name: str) -> Run:
+    try:
+        run = run_folder.load(path, need_series=False)
+    except run_folder.FolderError as err:
+        raise CompareError(str(err)) from None
+    return Run(run.folder, run.meta, _checked_series(run), run.probes, run.patch, name)
 
 
 def _names(paths: list[pathlib.Path]) -> list[str]:
@@ -154,15 +134,12 @@ def load_runs(dirs: list[str]) -> list[Run]:
     if not dirs:
         raise CompareError("no run folder given")
     paths = [pathlib.Path(d) for d in dirs]
-    for path in paths:
-        if not path.is_dir():
-            raise CompareError(f"run folder '{path}' "
-                               + ("is not a folder" if path.exists() else "does not exist"))
-        for name in ("timeseries.csv", "run.json"):
-            if not (path / name).is_file():
-                raise CompareError(f"run folder '{path}' has no {name}")
-    runs = [Run(name, path, _read_json(path / "run.json"), _read_series(path / "timeseries.csv"))
-            for name, path in zip(_names(paths), paths)]
+    try:
+        for path in paths:                  # all folders are there before any is read
+            run_folder.check(path)
+    except run_folder.FolderError as err:
+        raise CompareError(str(err)) from None
+    runs = [_load(path, name) for name, path in zip(_names(paths), paths)]
     if not runs[0].drive("t").size:
         raise CompareError(f"reference run '{paths[0]}' has no drive-phase rows in "
                            "timeseries.csv")
@@ -214,7 +191,7 @@ def table_row(reference: Run, run: Run) -> dict:
     reference_per_step = _number(_lookup(reference.meta, "timings", "per_step"))
     t_from, t_to = _window(reference, run)
     row = {
-        "run": run.name, "path": str(run.path.resolve()), "kind": run.kind,
+        "run": run.name, "path": str(run.folder.resolve()), "kind": run.kind,
         "status": run.status, "warnings": len(run.meta.get("warnings") or []),
         "dofs": run.meta.get("dofs"), "processes": run.meta.get("processes"),
         "steps": _lookup(run.meta, "newton", "steps"),
@@ -231,31 +208,6 @@ def table_row(reference: Run, run: Run) -> dict:
     row["d_final_speed"] = row["final_speed"] - _last(reference, "v1")
     row["final_energy_residual"] = _last(run, "energy_residual")
     return row
-
-
-def _prepare_folder(out: pathlib.Path, force: bool, runs: list[Run]) -> None:
-    """Create ``out``; refuse a non-empty one unless ``force`` (then empty it), and refuse one
-    that is or holds a run folder."""
-    for run in runs:
-        if out.resolve() in (run.path.resolve(), *run.path.resolve().parents):
-            raise CompareError(f"output folder '{out}' holds the run folder '{run.path}'; "
-                               "choose another --out")
-    try:
-        if out.exists() and not out.is_dir():
-            raise CompareError(f"output path '{out}' exists and is not a folder")
-        if out.exists() and any(out.iterdir()):
-            if not force:
-                raise CompareError(f"output folder '{out}' already holds files; "
-                                   "pass --force to overwrite it or choose another --out")
-            for child in out.iterdir():
-                if child.is_dir() and not child.is_symlink():
-                    shutil.rmtree(child)
-                else:
-                    child.unlink()
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise CompareError(f"cannot create the output folder '{out}': "
-                           f"{err.strerror or err}") from None
 
 
 def _fmt(value) -> str:
@@ -291,7 +243,7 @@ def write_markdown(path: pathlib.Path, runs: list[Run], rows: list[dict]) -> Non
          + [_fmt(r[f"{s}_{q.column}"]) for q in QUANTITIES for s in ("max_abs_d", "rms_d")]
          for r in rows])
     lines = [f"# Comparison against {ref.label}", "",
-             f"Reference: **{ref.name}** (`{ref.path}`); differences over its drive phase, "
+             f"Reference: **{ref.name}** (`{ref.folder}`); differences over its drive phase, "
              f"t = {t[0]:.4g}–{t[-1]:.4g} s ({t.size} time points), each run interpolated "
              "linearly onto them where its drive phase covers them. Speed-up = reference "
              "ms/step / run ms/step. A status in bold: the run did not complete.", "",
@@ -301,13 +253,6 @@ def write_markdown(path: pathlib.Path, runs: list[Run], rows: list[dict]) -> Non
     if notes:
         lines += ["", "## Warnings", ""] + notes
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-
-
-def write_csv(path: pathlib.Path, rows: list[dict]) -> None:
-    with open(path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
 
 
 def _figure(runs: list[Run]) -> tuple[Figure, np.ndarray]:
@@ -366,10 +311,12 @@ def plot_differences(path: pathlib.Path, runs: list[Run]) -> None:
 def _compare(dirs: list[str], out: str, force: bool) -> dict:
     runs = load_runs(dirs)
     rows = [table_row(runs[0], run) for run in runs]
-    folder = pathlib.Path(out)
-    _prepare_folder(folder, force, runs)
+    try:
+        folder = run_folder.prepare(out, force, protect=[run.folder for run in runs])
+    except run_folder.FolderError as err:
+        raise CompareError(str(err)) from None
     files = [folder / name for name in FILES]
-    write_csv(files[0], rows)
+    run_folder.write_csv(files[0], rows)
     write_markdown(files[1], runs, rows)
     plot_overlay(files[2], runs)
     plot_differences(files[3], runs)
@@ -378,21 +325,22 @@ def _compare(dirs: list[str], out: str, force: bool) -> dict:
             "files": [str(f) for f in files]}
 
 
-def compare_runs(dirs: list[str], out: str, force: bool = False,
-                 comm: MPI.Comm = MPI.COMM_WORLD) -> dict:
+def compare_runs(dirs: list[str], out: str, force: bool = False, comm=None) -> dict:
     """Compare the runs in ``dirs`` with the first and write ``FILES`` into ``out``.
 
     Returns {"reference": its name, "window": (first, last) reference drive time, "rows": the
     table rows (one dict per run, the keys of comparison.csv), "files": the paths written}.
-    Raises CompareError on bad input, on every rank.
+    With an MPI ``comm`` (collective) rank 0 compares and every rank gets its result; without,
+    this process compares. Raises CompareError on bad input, on every rank.
     """
     result = None
-    if comm.rank == 0:
+    if comm is None or comm.rank == 0:
         try:
             result = _compare(dirs, out, force)
         except CompareError as err:
             result = err
-    result = comm.bcast(result, root=0)
+    if comm is not None:
+        result = comm.bcast(result, root=0)
     if isinstance(result, CompareError):
         raise result
     return result

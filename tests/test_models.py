@@ -1,4 +1,5 @@
-"""The three model kinds against each other and against closed forms (Eq. (6)-(8))."""
+"""The three model kinds (``models/``) against each other and against closed forms
+(Eq. (6)-(8))."""
 
 from __future__ import annotations
 
@@ -7,13 +8,14 @@ import math
 import numpy as np
 import pytest
 from mpi4py import MPI
-from petsc4py import PETSc
 
 from conftest import COARSE, column, simulation
 from fenics_rolling import compat
-from fenics_rolling.linearised import (AndersonMixing, create_problem, rotation,
-                                       spurious_rotation_energy)
+from fenics_rolling.models import create_problem
+from fenics_rolling.models.frames import rotation
+from fenics_rolling.models.linear import spurious_rotation_energy
 from fenics_rolling.scene import MODEL_KINDS, load_scene
+from fenics_rolling.summary import summarise
 
 ANGLES = (0.1, 0.5, 1.0, 2.0, math.pi)
 
@@ -53,7 +55,8 @@ def test_rigid_rotation_strain_energy_and_force(kind):
     """
     p = _rigidly_turned(kind)
     mat = p.scene.material
-    b = compat.assemble_vector_new(p.residual_form if kind == "nonlinear" else p.boundary_form)
+    b = compat.assemble_vector_new(p.model.residual_form if kind == "nonlinear"
+                                   else p.model.tangent.boundary_form)
     energies = []
     for alpha in ANGLES:
         _turn(p, alpha)
@@ -91,7 +94,7 @@ def test_kinds_agree_at_small_strain_and_rotation():
     relative O(strain) in the stress, so the sink, strain energy and forces agree to a few times
     the peak strain. The peak lies in the patch, about ten times the energy-equivalent strain
     eps of the wheel (here 2.8e-4); the tolerance is 50 eps = 1.4 %. "linear" carries in
-    addition its first-order error (``Simulation._set_validity_angle``): the settled stress
+    addition its first-order error (``models.validity.LinearValidity``): the settled stress
     unturned, a spurious moment k alpha against the drive M, which shows in F_T; k is the
     measured d^2 U / d alpha^2 of the settled wheel turned rigidly, close to the virial R F_N.
     """
@@ -118,7 +121,7 @@ def test_kinds_agree_at_small_strain_and_rotation():
         assert d["alpha"] == pytest.approx(alpha, rel=tol)
         assert d["v1"] == pytest.approx(ref_d["v1"], rel=tol)
     linear = sims["linear"]
-    k = linear.spurious_stiffness
+    k = linear.validity.spurious_stiffness
     R_FN = linear.scene.wheel.outer_radius * ref_s["normal_force"]
     assert k == pytest.approx(R_FN, rel=0.2)
     spurious = k * alpha / linear.scene.loads.moment
@@ -164,8 +167,8 @@ def test_corotational_follows_nonlinear_over_a_revolution_and_linear_departs():
     for name in ("tangential_force", "friction_ratio"):
         assert _rms_relative(linear, reference, name) > 1.0, name
     assert linear.rows[-1]["alpha"] < math.pi
-    assert len(linear.summary()["warnings"]) == 1
-    assert corotational.summary()["warnings"] == reference.summary()["warnings"] == []
+    assert len(summarise(linear)["warnings"]) == 1
+    assert summarise(corotational)["warnings"] == summarise(reference)["warnings"] == []
 
 
 @pytest.mark.parametrize("kind", ("linear", "linear-corotational"))
@@ -190,14 +193,13 @@ def test_bulk_matrices_are_assembled_once(kind, monkeypatch):
     assert sim.solver.factorisations == settle + len(step_sizes)
     assert sim.stats["steps"] > 60
     assert len(assembled) >= sim.stats["newton_iterations"] > 0
-    assert all(form is sim.problem.contact_jacobian_form for form in assembled)
+    assert all(form is sim.solver.tangent.contact_jacobian_form for form in assembled)
 
 
 def _strained_state(p, alpha: float, seed: int = 1):
     """Owned rows (d, v): a smooth strain and a rotation by alpha, and a velocity that both
     spins and deforms."""
-    X = p._X
-    r = X - np.asarray(p.mass_centre)
+    r = _owned_coordinates(p) - np.asarray(p.mass_centre)
     rng = np.random.default_rng(seed)
     a = rng.normal(size=4) * 1e-2
     strain = np.column_stack((a[0] * r[:, 0] + a[1] * r[:, 1] ** 2,
@@ -207,14 +209,19 @@ def _strained_state(p, alpha: float, seed: int = 1):
     return d, v
 
 
+def _owned_coordinates(p) -> np.ndarray:
+    """Reference coordinates of the owned nodes, rows (n, 2)."""
+    return p.V.tabulate_dof_coordinates()[:p.V.dofmap.index_map.size_local, :2]
+
+
 def _norm(x: np.ndarray) -> float:
     return math.sqrt(MPI.COMM_WORLD.allreduce(float(np.sum(x * x))))
 
 
 def _energies(p, d, v):
-    u_el, u_rate, _ = p.frame_state(d, v)
+    u_el, u_rate, _ = p.model.frame.state(d, v)
     tau = float(p.params.retardation_time.value)
-    return 0.5 * p._energy_form(u_el), 0.5 * tau * p._energy_form(u_rate)
+    return 0.5 * p.model.energy_form(u_el), 0.5 * tau * p.model.energy_form(u_rate)
 
 
 @pytest.mark.mpi
@@ -228,10 +235,11 @@ def test_linearised_forces_are_gradients_of_energy_and_dissipation(kind):
     about z."""
     p = _rigidly_turned(kind)
     d, v = _strained_state(p, 1.0)
-    force, zero = p.K.createVecLeft(), np.zeros_like(v)
-    p.bulk_force(d, zero, force)
+    model = p.model
+    force, zero = model.K.createVecLeft(), np.zeros_like(v)
+    model.bulk_force(d, zero, force)
     elastic = force.array_r.copy()
-    p.bulk_force(zero + d, v, force)
+    model.bulk_force(zero + d, v, force)
     viscous = force.array_r - elastic
     rng = np.random.default_rng(7)
     for _ in range(3):
@@ -246,10 +254,10 @@ def test_linearised_forces_are_gradients_of_energy_and_dissipation(kind):
         assert abs(f_e - dU) <= 1e-6 * _norm(elastic)
         assert abs(f_v - dPsi) <= 1e-6 * _norm(viscous)
     if kind == "linear-corotational":
-        z = p._fit(d)[0]
-        arm = p._X + d - z
+        z = model.frame.fit(d)[0]
+        arm = _owned_coordinates(p) + d - z
         rigid = 2.0 * np.column_stack((-arm[:, 1], arm[:, 0])) + np.array([0.5, -0.2])
-        p.bulk_force(d, rigid, force)
+        model.bulk_force(d, rigid, force)
         rigid_viscous = np.max(np.abs(force.array_r - elastic))
         assert MPI.COMM_WORLD.allreduce(rigid_viscous, op=MPI.MAX) \
             <= 1e-9 * MPI.COMM_WORLD.allreduce(np.max(np.abs(viscous)), op=MPI.MAX)
@@ -260,107 +268,4 @@ def test_linearised_forces_are_gradients_of_energy_and_dissipation(kind):
         # and the energy of the state turned rigidly does not change
         p.u_n.vector.array[:] = d.ravel()
         p.u_n.x.scatter_forward()
-        assert p.turned_energy(2.0) == pytest.approx(p.turned_energy(0.0), rel=1e-9)
-
-
-@pytest.mark.mpi
-@pytest.mark.parametrize("backend", ("redundant", "mumps"))
-def test_condensed_newton_step_solves_the_tangent_system(backend):
-    """On a driven wheel with a patch in contact, the condensed correction y solves
-    (a_M M + a_K D K D^T + Kc) y = b to round-off (1e-9), with either bulk factor; serially and
-    on 2 ranks (the redundant copy of A and the gathered contact block)."""
-    options = PETSc.Options()
-    options["rolling_bulk_factor"] = backend
-    try:
-        sim = simulation("model.kind=linear-corotational", "time.settle_time=0.1",
-                         "time.drive_time=0.04")
-    finally:
-        options.delValue("rolling_bulk_factor")
-    sim.run()
-    p, solver = sim.problem, sim.solver
-    assert solver.backend == backend
-    d0 = p._owned(p.u_n)
-    p.u.vector.array[:] = (d0 + 1e-5).ravel()
-    p.u.x.scatter_forward()
-    entry = solver._factor()
-    p.assemble_residual(solver.b)
-    D = p.frame_rotation()
-    solver._step(entry, D)
-    active, _ = solver._contact_block()
-    assert len(active) > 10
-    y = solver._y
-    a_mass, a_stiff = p.tangent_coefficients()
-    Ty, work = y.duplicate(), y.duplicate()
-    p.mass_matrix.mult(y, Ty)
-    Ty.scale(a_mass)
-    work.array[:] = (y.array_r.reshape(-1, 2) @ D).ravel()          # D^T y
-    out = work.duplicate()
-    p.K.mult(work, out)
-    out.array[:] = (out.array_r.reshape(-1, 2) @ D.T).ravel()
-    Ty.axpy(a_stiff, out)
-    solver.Kc.mult(y, work)
-    Ty.axpy(1.0, work)
-    Ty.axpy(-1.0, solver.b)
-    assert Ty.norm() <= 1e-9 * solver.b.norm()
-
-
-@pytest.mark.mpi
-def test_condensed_solver_reproduces_newton_on_the_nonlinear_kind():
-    """solver.snes_type = "condensed" solves the nonlinear kind's own residual with the stored
-    corotational tangent: the same solution as SNES Newton, to the solver tolerance (here
-    1e-9 of the weight on the residual, so the series agree to ~1e-7 of their scale over
-    settle and a stick/slip drive; asserted 1e-5), in few factorisations (one per step size and
-    settle damping level, not one per iteration).
-    A step the condensed iteration does not solve is solved by Newton (the fallback), to the
-    same solution."""
-    scene = ["time.settle_time=0.1", "loads.ramp_time=0.04", "time.drive_time=0.1",
-             "solver.force_tolerance=1e-9"]
-    runs = {}
-    for solver in ("newtontr", "condensed", "fallback"):
-        sim = simulation("model.kind=nonlinear",
-                         f"solver.snes_type={'newtontr' if solver == 'newtontr' else 'condensed'}",
-                         *scene)
-        if solver == "fallback":    # two condensed iterations never reach 1e-9: Newton takes over
-            sim.solver.primary.max_iterations = 2
-        sim.run()
-        runs[solver] = sim
-    newton, condensed, fallback = runs["newtontr"], runs["condensed"], runs["fallback"]
-    assert condensed.solver.type == "condensed-newton"
-    assert 2 <= condensed.solver.factorisations <= 10   # settle (damping drifts), drive
-    assert condensed.solver.fallbacks == 0
-    assert fallback.solver.fallbacks >= 0.9 * fallback.stats["steps"]
-    for other in (condensed, fallback):
-        assert len(newton.rows) == len(other.rows)
-        for name in ("z1", "z2", "v1", "omega", "slip_velocity", "tangential_force",
-                     "normal_force", "strain_energy", "energy_residual"):
-            a = np.array([r[name] for r in newton.rows])
-            b = np.array([r[name] for r in other.rows])
-            assert np.max(np.abs(a - b)) <= 1e-5 * np.max(np.abs(a)), name
-
-
-def test_anderson_mixing_is_gmres_on_a_linear_problem():
-    """On A x = b with a stored "tangent" T that misses part of A (as the condensed solver's
-    misses the geometric stiffness), the plain iteration x += T^-1 (b - A x) contracts by the
-    spectral radius of I - T^-1 A (0.65 here). Anderson over the last m corrections is GMRES
-    over them: with the error of T of rank 2 and m = 3 it solves the system in 4 corrections
-    (measured 1e-13; asserted 1e-8), where the plain iteration is still at 1e-2."""
-    rng = np.random.default_rng(0)
-    n = 40
-    T = np.diag(rng.uniform(1.0, 2.0, n))
-    U = rng.normal(size=(n, 2))
-    A = T + U @ np.diag([0.5, 0.8]) @ U.T / n        # T misses a rank-2 part
-    x_exact = rng.normal(size=n)
-    b = A @ x_exact
-    mixing = AndersonMixing(3)
-    x = np.zeros(n)
-    plain = np.zeros(n)
-    for _ in range(4):
-        y = -np.linalg.solve(T, b - A @ x)            # the solver's y: x_next = x - y
-        mixing.push(x, y)
-        candidate = mixing.candidate(MPI.COMM_SELF)
-        x = x - y if candidate is None else candidate
-        plain = plain + np.linalg.solve(T, b - A @ plain)
-    error = np.linalg.norm(x - x_exact) / np.linalg.norm(x_exact)
-    plain_error = np.linalg.norm(plain - x_exact) / np.linalg.norm(x_exact)
-    assert error < 1e-8 < plain_error
-    assert AndersonMixing(0).candidate(MPI.COMM_SELF) is None
+        assert model.turned_energy(2.0) == pytest.approx(model.turned_energy(0.0), rel=1e-9)

@@ -1,10 +1,11 @@
 """``DIR/report.md`` and ``DIR/report.html``: the scene, the figures and the key numbers of a run.
 
 The numbers are read from the run's files (``run.json``, ``timeseries.csv``, ``patch.csv``):
-the final speed; over the late drive (its last half, ``plotting.LATE``) the mean rigid-body
+the final speed; over the late drive (its last half, ``figures.LATE``) the mean rigid-body
 slip and slip ratio, the plateau of mu = F_T / F_N (its median) and the stick fraction; the
 energy residual's drift over the drive against the work put in; where the patch sticks
-(``plotting.adhesion_zone``); Newton statistics and wall time.
+(``figures.adhesion_zone``); Newton statistics and wall time. ``post.plotting.plot_folder``
+writes the report after the figures and pictures it shows.
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ import pathlib
 
 import numpy as np
 
-from fenics_rolling import plotting
+from fenics_rolling.post.figures import adhesion_zone, late_mask
+from fenics_rolling.run_folder import Run
 
 
 def _fmt(value, digits: int = 4) -> str:
@@ -29,9 +31,9 @@ def _fmt(value, digits: int = 4) -> str:
     return str(value)
 
 
-def key_numbers(run: plotting.RunData) -> list[tuple[str, str, str]]:
+def key_numbers(run: Run) -> list[tuple[str, str, str]]:
     """(quantity, value, unit) rows of the report's table."""
-    s, late, drive = run.series, run.late(), run.drive()
+    s, late, drive = run.series, late_mask(run), run.drive_mask()
     meta = run.meta
     newton, timings = meta.get("newton", {}), meta.get("timings", {})
     last = {k: v[-1] for k, v in s.items()}
@@ -44,10 +46,10 @@ def key_numbers(run: plotting.RunData) -> list[tuple[str, str, str]]:
         first = int(np.flatnonzero(drive)[0])
         work = float(last["external_work"] - s["external_work"][first])
         residual = float(last["energy_residual"] - s["energy_residual"][first])
-    zone = plotting.adhesion_zone(run)
+    zone = adhesion_zone(run)
     late_mu = s["friction_ratio"][late]
     rows = [
-        ("status", meta.get("status", "unknown"), ""),
+        ("status", run.status, ""),
         ("model kind", meta.get("model", run.scene.get("model", {}).get("kind", "nonlinear")),
          ""),
         ("time reached", _fmt(float(last["t"])), "s"),
@@ -84,10 +86,9 @@ def _scene_text(scene: dict) -> str:
     return "\n".join(lines).rstrip()
 
 
-def write_report(folder, figures: list[pathlib.Path], pictures: list[pathlib.Path] = (),
+def write_report(run: Run, figures: list[pathlib.Path], pictures: list[pathlib.Path] = (),
                  note: str = "") -> tuple[pathlib.Path, pathlib.Path]:
-    """Write report.md and report.html into ``folder``; figures are given by path."""
-    run = plotting.load_run(folder)
+    """Write report.md and report.html into the run's folder; figures are given by path."""
     rows = key_numbers(run)
     images = [pathlib.Path(p).relative_to(run.folder) for p in list(figures) + list(pictures)]
     title = f"Run report: {run.folder.name}"

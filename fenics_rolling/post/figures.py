@@ -1,8 +1,7 @@
 """Figures of a run: the paper's Figs. 2-4, the contact patch over time, the energy audit.
 
-``plot_run(folder)`` reads a run folder (``timeseries.csv``, ``probes.csv``, ``patch.csv``,
-``run.json``; a diverged or interrupted run plots what it has) and writes PNGs into
-``folder/figures``:
+``write_figures(run, out)`` draws a run read by ``fenics_rolling.run_folder.load`` (a diverged
+or interrupted run draws what it has) into PNGs in ``out``:
 
 - ``fig2_rigid_body.png``: z1(t) with its deviation from the best straight line through the
   drive phase, exaggerated by a factor (the paper used 20); the rigid-body slip s(t) with the
@@ -10,11 +9,13 @@
 - ``fig3_trajectory.png``: the path of a tread particle (the probe nearest the tread) relative
   to the centre, with the undeformed support line dashed (Fig. 3);
 - ``fig4_forces.png``: F_N against F_T, and mu = F_T / F_N against s with the point-wise law
-  Eq. (9), -(2 kappa / pi) arctan(s / nu), for the scene's kappa and nu (Fig. 4);
+  Eq. (9), -(2 kappa / pi) arctan(s / nu) (``physics.contact.arctan_friction`` at p_n = 1),
+  for the scene's kappa and nu (Fig. 4);
 - ``patch.png``: the contact patch over time, the local slip velocity and the stick/slip state
   of every tread node in contact, along x - z1 (leading edge up for forward motion), with the
   patch edges;
-- ``energy.png``: the terms of the energy audit and its residual.
+- ``energy.png``: the terms of the energy audit and its residual;
+- ``lateral.png`` (3D runs only): the footprint of the patch and the lateral force, slip, tilt.
 
 Every figure draws the run's own numbers, read from its CSV files; nothing is recomputed but
 the straight-line fit of Fig. 2 and the law curve of Fig. 4. ``adhesion_zone`` summarises where
@@ -24,15 +25,15 @@ xi = (x - centre of patch) / half-length, +1 at the leading edge, -1 at the trai
 
 from __future__ import annotations
 
-import csv
-import dataclasses
-import json
 import math
 import pathlib
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+from fenics_rolling.physics.contact import arctan_friction
+from fenics_rolling.run_folder import Run
 
 #: Fig. 2's exaggeration of the deviation of z1 from a straight line (the paper's factor).
 DEFAULT_EXAGGERATION = 20.0
@@ -42,73 +43,14 @@ NEAR_CONTACT = 0.05
 LATE = 0.5
 
 
-class PlotError(ValueError):
-    """A run folder that cannot be plotted: one line, exit status 2."""
-
-
-def _read_csv(path: pathlib.Path, text_columns=("phase",)) -> dict[str, np.ndarray]:
-    """Columns of a CSV file as arrays (floats; ``text_columns`` as strings); {} if absent.
-
-    Rows are written and flushed whole, so a last line without its newline is one that an
-    interrupted write cut short: it is left out.
-    """
-    if not path.exists():
-        return {}
-    lines = path.read_text().splitlines(keepends=True)
-    if lines and not lines[-1].endswith("\n"):
-        lines = lines[:-1]
-    rows = [r for r in csv.DictReader(lines) if None not in r.values()]
-    if not rows:
-        return {}
-    return {key: np.array([r[key] for r in rows], dtype=str) if key in text_columns
-            else np.array([float(r[key]) for r in rows]) for key in rows[0]}
-
-
-@dataclasses.dataclass
-class RunData:
-    """What a run folder holds, as arrays."""
-
-    folder: pathlib.Path
-    meta: dict
-    series: dict[str, np.ndarray]
-    probes: dict[str, np.ndarray]
-    patch: dict[str, np.ndarray]
-
-    @property
-    def scene(self) -> dict:
-        return self.meta.get("scene", {})
-
-    def drive(self) -> np.ndarray:
-        """Mask of the drive-phase rows of the time series (the initial dt = 0 row excluded)."""
-        s = self.series
-        return (s["phase"] == "drive") & (s["dt"] > 0) if s else np.zeros(0, bool)
-
-    def late(self) -> np.ndarray:
-        """Mask of the last ``LATE`` of the drive phase."""
-        drive = self.drive()
-        if not np.any(drive):
-            return drive
-        t = self.series["t"]
-        t0, t1 = t[drive][0], t[drive][-1]
-        return drive & (t >= t1 - LATE * (t1 - t0))
-
-
-def load_run(folder) -> RunData:
-    """Read a run folder; PlotError if it is not one."""
-    folder = pathlib.Path(folder)
-    if not folder.is_dir():
-        raise PlotError(f"run folder '{folder}' does not exist")
-    if not (folder / "timeseries.csv").exists() or not (folder / "run.json").exists():
-        raise PlotError(f"'{folder}' is not a run folder (no timeseries.csv or run.json)")
-    try:
-        meta = json.loads((folder / "run.json").read_text())
-        series = _read_csv(folder / "timeseries.csv")
-    except (OSError, ValueError) as err:
-        raise PlotError(f"cannot read the run in '{folder}': {err}") from None
-    if not series:
-        raise PlotError(f"'{folder}/timeseries.csv' holds no time step yet")
-    return RunData(folder, meta, series, _read_csv(folder / "probes.csv"),
-                   _read_csv(folder / "patch.csv"))
+def late_mask(run: Run) -> np.ndarray:
+    """Mask of the time-series rows in the last ``LATE`` of the drive phase."""
+    drive = run.drive_mask()
+    if not np.any(drive):
+        return drive
+    t = run.series["t"]
+    t0, t1 = t[drive][0], t[drive][-1]
+    return drive & (t >= t1 - LATE * (t1 - t0))
 
 
 def _figure(rows: int, cols: int = 1, size=(8.0, 6.0)):
@@ -125,9 +67,9 @@ def _save(fig, path: pathlib.Path) -> pathlib.Path:
 
 
 # -- Fig. 2 -------------------------------------------------------------------------------------
-def figure_rigid_body(run: RunData, exaggeration: float = DEFAULT_EXAGGERATION):
+def figure_rigid_body(run: Run, exaggeration: float = DEFAULT_EXAGGERATION):
     """z1(t) and its exaggerated deviation from a straight line; s(t) and the probes' slip."""
-    s, drive = run.series, run.drive()
+    s, drive = run.series, run.drive_mask()
     fig, (ax1, ax2) = _figure(2, size=(8.0, 6.5))
     t, z1 = s["t"][drive], s["z1"][drive]
     ax1.plot(t, z1, color="k", label=r"$\bar z_1$")
@@ -156,7 +98,7 @@ def figure_rigid_body(run: RunData, exaggeration: float = DEFAULT_EXAGGERATION):
 
 
 # -- Fig. 3 -------------------------------------------------------------------------------------
-def tread_probe(run: RunData) -> int | None:
+def tread_probe(run: Run) -> int | None:
     """The probe on the tread (within 2 % of the largest distance from the centre at the start)
     that comes lowest, i.e. passes through the patch."""
     p = run.probes
@@ -169,14 +111,14 @@ def tread_probe(run: RunData) -> int | None:
     return int(candidates[int(np.argmin(lowest))])
 
 
-def figure_trajectory(run: RunData):
+def figure_trajectory(run: Run):
     """The path of the tread probe relative to the centre, and the support line (dashed)."""
     fig, (ax,) = _figure(1, size=(6.5, 6.0))
     probe = tread_probe(run)
     s, p = run.series, run.probes
     level = run.scene.get("bedding", {}).get("level", 0.0)
     radius = run.scene.get("wheel", {}).get("outer_radius", 1.0)
-    drive = run.drive()
+    drive = run.drive_mask()
     support = level - (np.mean(s["z2"][drive]) if np.any(drive) else s["z2"][-1])
     if probe is not None:
         mine = p["probe"] == probe
@@ -199,14 +141,9 @@ def figure_trajectory(run: RunData):
 
 
 # -- Fig. 4 -------------------------------------------------------------------------------------
-def friction_law(slip: np.ndarray, coefficient: float, regularisation: float) -> np.ndarray:
-    """mu(s) = -(2 kappa / pi) arctan(s / nu), Eq. (9) divided by p_n."""
-    return -(2.0 * coefficient / math.pi) * np.arctan(slip / regularisation)
-
-
-def figure_forces(run: RunData):
+def figure_forces(run: Run):
     """F_N against F_T; mu against s with Eq. (9)."""
-    s, drive = run.series, run.drive()
+    s, drive = run.series, run.drive_mask()
     fig, (ax1, ax2) = _figure(1, 2, size=(11.0, 4.8))
     ax1.plot(s["tangential_force"][drive], s["normal_force"][drive], color="k", lw=0.6)
     ax1.set_xlabel(r"$F_T$ (N/m)")
@@ -219,7 +156,7 @@ def figure_forces(run: RunData):
     nu = friction.get("regularisation_velocity", 1e-4)
     span = max(np.nanmax(np.abs(slip)) if len(slip) else 0.0, 5.0 * nu)
     grid = np.linspace(-span, span, 401)
-    ax2.plot(grid, friction_law(grid, kappa, nu), color="tab:blue",
+    ax2.plot(grid, arctan_friction(1.0, grid, kappa, nu), color="tab:blue",
              label=fr"Eq. (9): $\kappa$ = {kappa:g}, $\nu$ = {nu:g} m/s")
     ax2.set_xlabel(r"$\bar s$ (m/s)")
     ax2.set_ylabel(r"$\bar\mu$")
@@ -228,9 +165,9 @@ def figure_forces(run: RunData):
 
 
 # -- the contact patch ----------------------------------------------------------------------------
-def direction(run: RunData) -> float:
+def direction(run: Run) -> float:
     """+1 if the wheel moves forward (+x) over the drive, else -1: the leading edge's side."""
-    drive = run.drive()
+    drive = run.drive_mask()
     if not np.any(drive):
         return 1.0
     return 1.0 if np.mean(run.series["v1"][drive]) >= 0.0 else -1.0
@@ -249,7 +186,7 @@ def patch_edges(patch: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return times, low, high
 
 
-def adhesion_zone(run: RunData, t_from: float | None = None) -> dict:
+def adhesion_zone(run: Run, t_from: float | None = None) -> dict:
     """Where the patch sticks, after ``t_from`` (default: the late drive).
 
     xi = sign (x_rel - patch centre) / half-length per node, with sign = ``direction``, so
@@ -261,7 +198,7 @@ def adhesion_zone(run: RunData, t_from: float | None = None) -> dict:
     if not patch:
         return {"rows": 0}
     if t_from is None:
-        late = run.late()
+        late = late_mask(run)
         t_from = run.series["t"][late][0] if np.any(late) else -np.inf
     times, low, high = patch_edges(patch)
     index = np.searchsorted(times, patch["t"])
@@ -281,7 +218,7 @@ def adhesion_zone(run: RunData, t_from: float | None = None) -> dict:
     }
 
 
-def figure_patch(run: RunData):
+def figure_patch(run: Run):
     """Space-time maps of the patch: local slip velocity, and stick (dark) / slip (light)."""
     fig, (ax1, ax2) = _figure(2, size=(9.0, 7.0))
     patch = run.patch
@@ -314,7 +251,7 @@ def figure_patch(run: RunData):
     return fig
 
 
-def figure_lateral(run: RunData):
+def figure_lateral(run: Run):
     """3D runs: the footprint of the patch at its last output step (nodes in contact in the
     support plane, coloured by the bedding pressure), and the lateral force, slip and tilt."""
     fig, (ax1, ax2) = _figure(2, size=(9.0, 8.0))
@@ -346,7 +283,7 @@ ENERGY_TERMS = ("kinetic_energy", "strain_energy", "bedding_energy", "gravity_en
                 "settle_dissipation", "energy_residual")
 
 
-def figure_energy(run: RunData):
+def figure_energy(run: Run):
     """Each term of the energy audit (J/m) and, below, its residual."""
     s = run.series
     fig, (ax1, ax2) = _figure(2, size=(8.0, 6.5))
@@ -370,41 +307,11 @@ FIGURES = {
 }
 
 
-def plot_run(folder, exaggeration: float = DEFAULT_EXAGGERATION) -> list[pathlib.Path]:
-    """Write the figures of a run into ``folder/figures``; returns their paths."""
-    run = load_run(folder)
-    out = run.folder / "figures"
-    out.mkdir(exist_ok=True)
-    files = []
+def write_figures(run: Run, out: pathlib.Path,
+                  exaggeration: float = DEFAULT_EXAGGERATION) -> list[pathlib.Path]:
+    """Write the figures of ``run`` into the folder ``out`` (which must exist); their paths."""
     figures = dict(FIGURES)
     if "lateral_force" in run.series:
         figures["lateral.png"] = figure_lateral
-    for name, build in figures.items():
-        fig = build(run, exaggeration) if build is figure_rigid_body else build(run)
-        files.append(_save(fig, out / name))
-    return files
-
-
-def plot_folder(folder, exaggeration: float = DEFAULT_EXAGGERATION,
-                pictures: bool = True) -> tuple[list[pathlib.Path], str]:
-    """Figures, wheel pictures (if pyvista and the fields are there) and the report.
-
-    Returns the files written and a note on what was skipped ("" if nothing).
-    """
-    from fenics_rolling import report
-
-    figures = plot_run(folder, exaggeration)
-    out, note, shots = pathlib.Path(folder) / "figures", "", []
-    if pictures and "lateral_force" in load_run(folder).series:
-        note = "3D run: no wheel pictures (open fields.xdmf in ParaView)"
-    elif pictures and not (pathlib.Path(folder) / "fields.h5").exists():
-        note = "no fields.h5: no wheel pictures"
-    elif pictures:
-        try:
-            from fenics_rolling import pictures as wheel
-
-            shots = wheel.render_wheel(folder, out) + [wheel.animate_drive(folder, out)]
-        except RuntimeError as err:        # pyvista missing, or no field in the drive phase
-            note = f"no wheel pictures: {err}"
-    report.write_report(folder, figures, shots, note)
-    return figures + shots, note
+    return [_save(build(run, exaggeration) if build is figure_rigid_body else build(run),
+                  out / name) for name, build in figures.items()]

@@ -15,12 +15,16 @@ y' = 0). Friction follows Eq. (9): in 2D (scalar s) p_t = -(2 kappa / pi) p_n ar
 odd, smooth form of -(2 kappa/pi) s/|s| |p_n| arctan(|s|/nu); in 3D the vector form
 p_t = -(2 kappa / pi) p_n arctan(|s| / nu) s / |s|, with |s| floored smoothly at
 ``SLIP_FLOOR`` nu so that it stays differentiable at s = 0 (``arctan_friction_vector``).
+
+The laws take UFL expressions or numpy arrays alike (the patch output evaluates them at the
+tread nodes): a numpy slip is a scalar per point in 2D, rows (n, 2) of (v_x, v_z) in 3D.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import ufl
 
 #: A tread point counts as sticking while its friction is below this fraction of kappa p_n,
@@ -30,6 +34,10 @@ STICK_SATURATION = 0.9
 #: by a relative (SLIP_FLOOR nu / |s|)^2 / 2 at most (1e-12 at |s| = nu), and keeps its
 #: derivative at s = 0 the 2D law's, 2 kappa p_n / (pi nu).
 SLIP_FLOOR = 1e-6
+
+
+def _numeric(x) -> bool:
+    return isinstance(x, (np.ndarray, np.floating, float))
 
 
 def penetration(y, level):
@@ -52,7 +60,8 @@ def arctan_friction(p_n, slip, coefficient, regularisation_velocity):
 
     p_t = -(2 kappa / pi) p_n arctan(s / nu); |p_t| < kappa p_n, -> -kappa p_n sign(s) as nu -> 0.
     """
-    return -(2.0 * coefficient / math.pi) * p_n * ufl.atan(slip / regularisation_velocity)
+    atan = np.arctan if _numeric(slip) else ufl.atan
+    return -(2.0 * coefficient / math.pi) * p_n * atan(slip / regularisation_velocity)
 
 
 def arctan_friction_vector(p_n, slip, coefficient, regularisation_velocity):
@@ -62,6 +71,10 @@ def arctan_friction_vector(p_n, slip, coefficient, regularisation_velocity):
     below kappa p_n; for a slip along x it is the 2D law's.
     """
     nu = regularisation_velocity
+    if _numeric(slip):
+        speed = np.sqrt(np.sum(slip**2, axis=-1) + (SLIP_FLOOR * nu) ** 2)
+        return (-(2.0 * coefficient / math.pi) * p_n * np.arctan(speed / nu) / speed)[
+            ..., None] * slip
     speed = ufl.sqrt(ufl.dot(slip, slip) + (SLIP_FLOOR * nu) ** 2)
     return -(2.0 * coefficient / math.pi) * p_n * ufl.atan(speed / nu) / speed * slip
 
@@ -84,3 +97,9 @@ def in_contact(y, level):
 def sticking(y, level, slip, threshold):
     """1 where the point is in contact and slips slower than ``threshold``, else 0."""
     return in_contact(y, level) * ufl.conditional(ufl.lt(slip_speed(slip), threshold), 1.0, 0.0)
+
+
+def rigid_winkler_half_width(load: float, radius: float, modulus: float) -> float:
+    """Contact half-width of a rigid cylinder on a Winkler bedding, a = (3 W R / (2 k))^(1/3)
+    (W per unit width)."""
+    return (3.0 * load * radius / (2.0 * modulus)) ** (1.0 / 3.0)

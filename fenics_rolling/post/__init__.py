@@ -1,0 +1,12 @@
+"""Post-processing of run folders: figures, wheel pictures, the report, run comparison.
+
+- ``plotting``: ``fenics-rolling plot DIR``, ``plot_folder``: figures, pictures and report;
+- ``figures``: the paper's Figs. 2-4, the patch map, the energy audit (matplotlib);
+- ``fields``: ``fields.h5`` read with h5py, the von Mises stress of the P2 cells;
+- ``pictures``: the deformed wheel drawn off-screen with pyvista, the drive animation;
+- ``report``: ``report.md`` and ``report.html`` with the key numbers;
+- ``compare``: ``fenics-rolling compare DIR ... --out FOLDER``.
+
+Every module reads run folders through ``fenics_rolling.run_folder`` and evaluates the
+model's laws through ``fenics_rolling.physics``; none imports dolfinx, PETSc or MPI.
+"""

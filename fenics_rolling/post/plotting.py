@@ -1,0 +1,64 @@
+"""``fenics-rolling plot DIR``: the figures, the wheel pictures and the report of a run folder.
+
+``plot_folder(folder)`` reads the run once (``fenics_rolling.run_folder``; a diverged or
+interrupted run plots what it has), writes the figures (``post.figures``: the paper's Figs. 2-4,
+the patch, the energy audit) and, for a 2D run with field output and pyvista, the wheel pictures
+and the drive animation (``post.pictures``) into ``folder/figures``, then ``report.md`` and
+``report.html`` (``post.report``). It is the one module that imports the three.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+
+from fenics_rolling import run_folder
+from fenics_rolling.post import figures, report
+from fenics_rolling.post import pictures as wheel
+from fenics_rolling.run_folder import Run
+
+
+class PlotError(ValueError):
+    """A run folder that cannot be plotted: one line, exit status 2."""
+
+
+def load_run(folder: str | os.PathLike) -> Run:
+    """Read a run folder; PlotError if it is not one or holds no time step yet."""
+    try:
+        return run_folder.load(folder)
+    except run_folder.FolderError as err:
+        raise PlotError(str(err)) from None
+
+
+def plot_run(folder: str | os.PathLike,
+             exaggeration: float = figures.DEFAULT_EXAGGERATION) -> list[pathlib.Path]:
+    """Write the figures of a run into ``folder/figures``; returns their paths."""
+    return _plot_run(load_run(folder), exaggeration)
+
+
+def _plot_run(run: Run, exaggeration: float) -> list[pathlib.Path]:
+    out = run.folder / "figures"
+    out.mkdir(exist_ok=True)
+    return figures.write_figures(run, out, exaggeration)
+
+
+def plot_folder(folder: str | os.PathLike, exaggeration: float = figures.DEFAULT_EXAGGERATION,
+                pictures: bool = True) -> tuple[list[pathlib.Path], str]:
+    """Figures, wheel pictures (if pyvista and the fields are there) and the report.
+
+    Returns the files written and a note on what was skipped ("" if nothing).
+    """
+    run = load_run(folder)
+    drawn = _plot_run(run, exaggeration)
+    out, note, shots = run.folder / "figures", "", []
+    if pictures and "lateral_force" in run.series:
+        note = "3D run: no wheel pictures (open fields.xdmf in ParaView)"
+    elif pictures and not (run.folder / "fields.h5").exists():
+        note = "no fields.h5: no wheel pictures"
+    elif pictures:
+        try:
+            shots = wheel.render_wheel(folder, out) + [wheel.animate_drive(folder, out)]
+        except RuntimeError as err:        # pyvista missing, or no field in the drive phase
+            note = f"no wheel pictures: {err}"
+    report.write_report(run, drawn, shots, note)
+    return drawn + shots, note
