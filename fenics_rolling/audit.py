@@ -1,16 +1,30 @@
 """The energy audit and the time-series row of each step.
 
-Energy audit (per unit width, J/m; J in 3D), cumulative from t = 0, time integrals by the
-trapezoidal rule over the accepted steps:
-    residual = (K + U + B + V_g)(t) - (K + U + B + V_g)(0) - W_ext + D_visc + D_fric + D_settle,
-with K kinetic, U strain, B bedding and V_g gravity energy, W_ext the work of the axle loads (and
-of ramping gravity in, and of a push), D_visc the Kelvin–Voigt and D_fric the friction
-dissipation, D_settle what the settle damping removed. It is zero for the exact solution;
-what remains is time-discretisation error and the numerical dissipation of generalised-alpha.
+Energy audit (per unit width, J/m; J in 3D), cumulative from t = 0:
+    residual = (K + U + V_g)(t) - (K + U + V_g)(0) - W_ext - W_bed + D_visc + D_fric + D_settle,
+with K kinetic, U strain and V_g gravity energy at the end of each step, W_ext the work of the
+axle loads (and of ramping gravity in, and of a push), W_bed the work of the bedding's normal
+pressure on the wheel, D_visc the Kelvin–Voigt and D_fric the friction dissipation, D_settle
+what the settle damping removed. The bedding is booked by its work: counted per length of
+support (Winkler's springs standing on it, the default) its vertical springs are not the
+gradient of their stored energy B = int k g^2 / 2 dx as the tread stretches across them (the
+tangentially rigid support takes the difference), so -W_bed differs from the change of B, which
+the time series reports beside it (``bedding_energy``).
 
-``TimeSeries.row`` evaluates the rigid-body motion of Eq. (6), the contact forces F_N, F_T and
-mu = F_T / F_N, the patch's length and stick fraction, and books the audit, at the stored state.
-The columns and their units are ``output.TIMESERIES_COLUMNS`` (README, "Outputs").
+The works are booked step by step at the level where the residual applies the forces: each
+step adds f(u_{n+1-alpha_f}, v_{n+1-alpha_f}, t_{n+1-alpha_f}) . (u_{n+1} - u_n) of the axle
+loads, the Kelvin–Voigt stress, the friction and the settle damping (``RollingProblem``'s
+"*_work" diagnostics). These are the forces of the discrete momentum balance, so what the
+residual leaves is the integrator's own error: the difference of the stored energies' change to
+the work of the conservative forces (inertia, elasticity, bedding) over the step, which is the
+time-discretisation error and the numerical dissipation of generalised-alpha. (A trapezoid of
+end-of-step powers, as before, mixed time levels and could not see a load applied at the
+wrong level.)
+
+``TimeSeries.row`` evaluates the rigid-body motion of Eq. (6) and the energies at the stored
+state, and the contact forces F_N, F_T, mu = F_T / F_N, the patch's length and stick fraction at
+the step's force level: their sum over the steps, F dt, is the impulse the steps applied. The
+columns and their units are ``output.TIMESERIES_COLUMNS`` (README, "Outputs").
 """
 
 from __future__ import annotations
@@ -23,34 +37,36 @@ from fenics_rolling.physics.loads import smooth_ramp
 
 @dataclasses.dataclass
 class EnergyAudit:
-    """Running sums of the energy audit and the powers at the last accepted step."""
+    """Running sums of the energy audit."""
 
     energy0: float = 0.0
     external_work: float = 0.0
     viscous: float = 0.0
     friction: float = 0.0
     settle: float = 0.0
-    last: dict = dataclasses.field(default_factory=dict)
+    bedding: float = 0.0
+    ramp: float | None = None           # gravity's ramp at the last booked step
+    gravity_potential: float = 0.0      # ... and the gravity potential there
 
-    def book(self, energies: dict, powers: dict, dt: float, ramp: float) -> None:
-        """Add one step of length dt: trapezoids of the powers, and the work of gravity's ramp
-        (from ``ramp`` at the last step to this one's) on the mean gravity potential."""
-        if not self.last:
+    def book(self, energies: dict, works: dict, ramp: float) -> None:
+        """Add one step: the works of its forces (``works``: "external", "bedding", "viscous",
+        "friction", "settle", J/m), and the work of gravity's ramp (from ``ramp`` at the last
+        step to this one's) on the mean gravity potential."""
+        if self.ramp is None:
             self.energy0 = energies["total"]
         else:
-            last, half = self.last, 0.5 * dt
-            self.external_work += half * (last["external_power"] + powers["external_power"])
-            self.external_work += (ramp - last["ramp"]) * 0.5 * (
-                last["gravity_potential"] + energies["gravity_potential"])
-            self.viscous += half * (last["viscous_power"] + powers["viscous_power"])
-            self.friction += half * (last["friction_power"] + powers["friction_power"])
-            self.settle += half * (last["settle_power"] + powers["settle_power"])
-        self.last = dict(powers, gravity_potential=energies["gravity_potential"], ramp=ramp)
+            self.external_work += works["external"] + (ramp - self.ramp) * 0.5 * (
+                self.gravity_potential + energies["gravity_potential"])
+            self.bedding += works["bedding"]
+            self.viscous += works["viscous"]
+            self.friction += works["friction"]
+            self.settle += works["settle"]
+        self.ramp, self.gravity_potential = ramp, energies["gravity_potential"]
 
     def residual(self, energies: dict) -> float:
         """Delta E - W + D (J/m)."""
-        return (energies["total"] - self.energy0 - self.external_work + self.viscous
-                + self.friction + self.settle)
+        return (energies["total"] - self.energy0 - self.external_work - self.bedding
+                + self.viscous + self.friction + self.settle)
 
 
 class TimeSeries:
@@ -70,33 +86,24 @@ class TimeSeries:
              "bedding_energy": p.scalar("bedding_energy"),
              "gravity_potential": p.gravity_potential()}
         e["gravity_energy"] = smooth_ramp(t, self.scene.loads.ramp_time) * e["gravity_potential"]
-        e["total"] = (e["kinetic_energy"] + e["strain_energy"] + e["bedding_energy"]
-                      + e["gravity_energy"])
+        e["total"] = e["kinetic_energy"] + e["strain_energy"] + e["gravity_energy"]
         return e
 
-    def powers(self, levels: tuple, kinetic_energy: float) -> dict:
-        """Powers at the stored state (W/m) under the load ``levels`` of its time (set into the
-        problem's ``loads_now``)."""
+    def works(self) -> dict:
+        """The works of the last step's forces over its increment (J/m; see module doc)."""
         p = self.problem
-        p.loads_now.set(*levels)
-        powers = {name: p.scalar(name) for name in
-                  ("external_power", "viscous_power", "friction_power")}
-        powers["settle_power"] = 2.0 * float(p.integrator.settle_damping.value) * kinetic_energy
-        return powers
+        return {"external": p.scalar("external_work"), "bedding": p.scalar("bedding_work"),
+                "viscous": p.scalar("viscous_work"),
+                "friction": p.scalar("friction_work"), "settle": p.settle_work()}
 
-    def restart_powers(self, levels: tuple) -> None:
-        """After a push (the state changed without a step): the audit's last powers anew."""
-        self.audit.last.update(self.powers(levels, self.problem.kinetic_energy()))
-
-    def row(self, t: float, phase: str, levels: tuple, dt: float, iterations: int,
-            retries: int) -> dict:
-        """The time-series row of the stored state at t; books the audit's step of length dt.
-        ``levels``: the loads at t (the braking moment of the step's rate, as it was applied)."""
+    def row(self, t: float, phase: str, dt: float, iterations: int, retries: int) -> dict:
+        """The time-series row of the stored state at t after a step of length dt (the forces
+        and works at the step's force level, ``RollingProblem.set_force_level``); books the
+        audit. The moment is the one the step applied (at t_{n+1-alpha_f})."""
         p, sc, audit = self.problem, self.scene, self.audit
         body = p.rigid_body()
         e = self.energies(t)
-        powers = self.powers(levels, e["kinetic_energy"])
-        audit.book(e, powers, dt, smooth_ramp(t, sc.loads.ramp_time))
+        audit.book(e, self.works(), smooth_ramp(t, sc.loads.ramp_time))
         # unwrap the best-fit angle; alpha and omega are positive for forward (clockwise) rolling
         jump = body.angle_wrapped - self._alpha_wrapped
         jump -= 2.0 * math.pi * round(jump / (2.0 * math.pi))
@@ -114,14 +121,19 @@ class TimeSeries:
             "alpha": -self.alpha_unwrapped, "v1": body.velocity[0], "v2": body.velocity[1],
             "omega": omega, "slip_velocity": slip,
             "slip_ratio": slip / reference if reference > 1e-9 else 0.0,
+            "patch_slip_velocity": (p.scalar("pressure_slip") / F_N
+                                    if F_N > 1e-12 * p.force_scale else float("nan")),
+            # the forces' level n+1-alpha_f: t_n + (1 - alpha_f) dt
+            "force_time": t - float(p.integrator.alpha_f.value) * dt,
             "normal_force": F_N, "tangential_force": F_T,
             "friction_ratio": F_T / F_N if F_N > 1e-12 * p.force_scale else float("nan"),
             "contact_length": contact,
             "stick_fraction": p.scalar("stick_length") / contact if contact > 0 else float("nan"),
-            "moment": float(p.loads_now.moment.value),
+            "moment": float(p.loads.moment.value),
             "kinetic_energy": e["kinetic_energy"], "strain_energy": e["strain_energy"],
             "bedding_energy": e["bedding_energy"], "gravity_energy": e["gravity_energy"],
-            "external_work": audit.external_work, "viscous_dissipation": audit.viscous,
+            "external_work": audit.external_work, "bedding_work": audit.bedding,
+            "viscous_dissipation": audit.viscous,
             "friction_dissipation": audit.friction, "settle_dissipation": audit.settle,
             "energy_residual": audit.residual(e),
             "newton_iterations": iterations, "dt": dt, "retries": retries,

@@ -2,6 +2,7 @@
 
     fenics-rolling run [SCENE.toml] [--out DIR] [--set section.key=value ...] [--force]
                        [PETSc options, e.g. -rolling_snes_monitor]
+    fenics-rolling run --resume DIR [--set time.drive_time=...]
     fenics-rolling check SCENE.toml [--set ...]
     fenics-rolling compare DIR [DIR ...] --out FOLDER [--force]
     fenics-rolling plot DIR [--exaggeration F] [--no-pictures]
@@ -42,6 +43,9 @@ def _parser() -> argparse.ArgumentParser:
                      help="override one scene value (repeatable)")
     run.add_argument("--force", action="store_true", help="overwrite an existing output folder")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
+    run.add_argument("--resume", metavar="DIR", default=None,
+                     help="continue the run in DIR from its checkpoint, in place (--set may "
+                          "change time.drive_time, time.dt, solver and output keys)")
     check = sub.add_parser("check", help="validate a scene and print it resolved")
     check.add_argument("scene", nargs="?", help="scene TOML file")
     check.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
@@ -144,8 +148,12 @@ def main(argv: list[str] | None = None) -> int:
             return _plot(args)
         from fenics_rolling.scene import SceneError, load_scene
 
+        resume = getattr(args, "resume", None)
+        if resume is not None and (args.scene or args.out or args.force):
+            raise BadInput(f"run --resume {resume}: takes no SCENE, --out or --force (it "
+                           "continues that run in place; change keys with --set)")
         try:
-            scene = load_scene(args.scene, args.set)
+            scene = None if resume is not None else load_scene(args.scene, args.set)
         except SceneError as err:
             raise BadInput(f"scene error: {err}") from None
     except BadInput as err:
@@ -161,6 +169,8 @@ def main(argv: list[str] | None = None) -> int:
     petsc4py.init([sys.argv[0]] + petsc_args)
     from fenics_rolling import runner
 
+    if resume is not None:
+        return runner.resume(resume, args.set, progress=not args.quiet)
     name = os.path.splitext(os.path.basename(args.scene))[0] if args.scene else "default"
     out = args.out or os.path.join("results", name)
     return runner.run(scene, out, force=args.force, progress=not args.quiet,

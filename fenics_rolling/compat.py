@@ -97,9 +97,9 @@ def locate_points(msh, points: np.ndarray) -> np.ndarray:
     return cells
 
 
-def open_xdmf(comm: MPI.Comm, path: str) -> XDMFFile:
-    """Open an XDMF file for writing."""
-    return XDMFFile(comm, path, "w")
+def open_xdmf(comm: MPI.Comm, path: str, mode: str = "w") -> XDMFFile:
+    """Open an XDMF file for writing ("w") or appending ("a")."""
+    return XDMFFile(comm, path, mode)
 
 
 def locate_dofs(V: fem.FunctionSpace, dim: int, entities: np.ndarray) -> np.ndarray:

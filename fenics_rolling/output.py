@@ -24,10 +24,11 @@ from fenics_rolling import compat, profiling
 #: Columns of timeseries.csv, in order (units in the README).
 TIMESERIES_COLUMNS = (
     "t", "phase", "z1", "z2", "alpha", "v1", "v2", "omega", "slip_velocity", "slip_ratio",
-    "normal_force", "tangential_force", "friction_ratio", "contact_length", "stick_fraction",
-    "moment", "kinetic_energy", "strain_energy", "bedding_energy", "gravity_energy",
-    "external_work", "viscous_dissipation", "friction_dissipation", "settle_dissipation",
-    "energy_residual", "newton_iterations", "dt", "retries",
+    "patch_slip_velocity", "force_time", "normal_force", "tangential_force", "friction_ratio",
+    "contact_length", "stick_fraction", "moment", "kinetic_energy", "strain_energy",
+    "bedding_energy", "gravity_energy", "external_work", "bedding_work", "viscous_dissipation",
+    "friction_dissipation", "settle_dissipation", "energy_residual", "newton_iterations", "dt",
+    "retries",
 )
 #: ... and the 3D scene's extra columns: the centre's z and v_z, the lateral contact force (N),
 #: the lateral slip (m/s) and the axle's tilt angles camber and yaw (rad).
@@ -127,38 +128,51 @@ class ProbeSet:
 
 
 class RunOutput:
-    """The files of one run in ``folder``."""
+    """The files of one run in ``folder``. ``lines``: how many data lines each CSV file holds;
+    given (a resumed run), the files are cut to those lines and appended to, and the fields
+    appended to fields.xdmf."""
 
-    def __init__(self, folder: pathlib.Path, comm: MPI.Comm, msh, write_fields: bool):
+    def __init__(self, folder: pathlib.Path, comm: MPI.Comm, msh, write_fields: bool,
+                 lines: dict | None = None):
         self.folder = folder
         self.comm = comm
         self._closed = False
         self._ts = self._probes = self._patch = None
         self.columns = timeseries_columns(msh.geometry.dim)
+        self.lines = dict(lines or {"timeseries": 0, "probes": 0, "patch": 0})
+        headers = {"timeseries": self.columns, "probes": PROBE_COLUMNS,
+                   "patch": patch_columns(msh.geometry.dim)}
         if comm.rank == 0:
-            self._ts_file = open(folder / "timeseries.csv", "w", newline="")
-            self._ts = csv.writer(self._ts_file)
-            self._ts.writerow(self.columns)
-            self._probe_file = open(folder / "probes.csv", "w", newline="")
-            self._probes = csv.writer(self._probe_file)
-            self._probes.writerow(PROBE_COLUMNS)
-            self._patch_file = open(folder / "patch.csv", "w", newline="")
-            self._patch = csv.writer(self._patch_file)
-            self._patch.writerow(patch_columns(msh.geometry.dim))
-            for f in (self._ts_file, self._probe_file, self._patch_file):
-                f.flush()
+            files = {}
+            for name, header in headers.items():
+                path = folder / f"{name}.csv"
+                if lines is None:
+                    files[name] = open(path, "w", newline="")
+                    csv.writer(files[name]).writerow(header)
+                else:
+                    _cut(path, 1 + self.lines[name])
+                    files[name] = open(path, "a", newline="")
+                files[name].flush()
+            self._ts_file, self._probe_file, self._patch_file = (
+                files["timeseries"], files["probes"], files["patch"])
+            self._ts, self._probes, self._patch = (csv.writer(f) for f in files.values())
         self._xdmf = None
         if write_fields:
-            self._xdmf = compat.open_xdmf(comm, str(folder / "fields.xdmf"))
-            self._xdmf.write_mesh(msh)
+            append = lines is not None and (folder / "fields.xdmf").exists()
+            self._xdmf = compat.open_xdmf(comm, str(folder / "fields.xdmf"),
+                                          "a" if append else "w")
+            if not append:
+                self._xdmf.write_mesh(msh)
 
     def write_row(self, row: dict) -> None:
+        self.lines["timeseries"] += 1
         if self._ts is not None:
             self._ts.writerow([_format(row.get(c, float("nan"))) for c in self.columns])
             self._ts_file.flush()
 
     def write_probes(self, t: float, values) -> None:
         if self._probes is not None and values is not None:
+            self.lines["probes"] += len(values)
             for i, (x, y, vx, vy) in enumerate(values):
                 self._probes.writerow([_format(t), i, _format(x), _format(y), _format(vx),
                                        _format(vy)])
@@ -168,6 +182,7 @@ class RunOutput:
         """Rows (n, 8) of node, theta, x_rel, y, slip, pressure, traction, stick, and in 3D
         (n, 11) with z, slip_z, traction_z (rank 0)."""
         if self._patch is not None and rows is not None:
+            self.lines["patch"] += len(rows)
             for r in rows:
                 self._patch.writerow([_format(t), int(r[0])] + [_format(x) for x in r[1:7]]
                                      + [int(r[7])] + [_format(x) for x in r[8:]])
@@ -193,6 +208,14 @@ class RunOutput:
         if self.comm.rank == 0:
             for f in (self._ts_file, self._probe_file, self._patch_file):
                 f.close()
+
+
+def _cut(path: pathlib.Path, keep: int) -> None:
+    """Keep the first ``keep`` lines of a file (the lines a checkpoint knew of)."""
+    with open(path, newline="") as f:
+        lines = f.readlines()[:keep]
+    with open(path, "w", newline="") as f:
+        f.writelines(lines)
 
 
 def _json_default(value):
@@ -222,7 +245,7 @@ class Recorder:
         if self.output is not None:
             with profiling.timer("output"):
                 self.output.write_row(row)
-                self.output.write_patch(t, problem.patch_rows(row["z1"]))
+                self.output.write_patch(t, problem.patch_rows())
                 if self.probes is not None:
                     self.output.write_probes(t, self.probes.evaluate(problem.u_n, problem.v_n))
             self._steps_since_fields += 1
@@ -244,6 +267,20 @@ class Recorder:
         with profiling.timer("output"):
             problem.update_pressure()
             self.output.write_fields(t, (problem.u_n, problem.v_n, problem.pressure))
+
+    def lines(self) -> dict:
+        """How many data lines each CSV file holds (rank 0's count, broadcast)."""
+        counts = self.output.lines if self.output is not None else {}
+        return self.output.comm.bcast(counts, root=0) if self.output is not None else counts
+
+    def state(self) -> dict:
+        return {"steps_since_fields": self._steps_since_fields,
+                "last_field_time": self._last_field_time, "next_progress": self._next_progress}
+
+    def restore(self, state: dict) -> None:
+        self._steps_since_fields = state["steps_since_fields"]
+        self._last_field_time = state["last_field_time"]
+        self._next_progress = state["next_progress"]
 
     def finish(self, problem, t: float) -> None:
         """The fields of the last state, if not written yet (every exit path)."""

@@ -40,10 +40,15 @@ class RollingProblem:
         self.v_n = fem.Function(self.V, name="velocity")
         self.a_n = fem.Function(self.V, name="acceleration")
         self.pressure = fem.Function(self.Q, name="contact_pressure")
+        # the last step's state at the level where its forces acted (n+1-alpha_f), and its
+        # displacement increment u_{n+1} - u_n: the force diagnostics and the energy audit's
+        # work are evaluated there, consistently with the residual (``set_force_level``)
+        self.u_force = fem.Function(self.V, name="displacement_at_force_level")
+        self.v_force = fem.Function(self.V, name="velocity_at_force_level")
+        self.du = fem.Function(self.V, name="step_increment")
         self.params = forms.SceneParameters.create(msh, scene, wheel.centre)
         self.integrator = time_integration.Integrator.create(msh)
         self.loads = loads.AxleLoads.create(msh)        # at the residual's time level
-        self.loads_now = loads.AxleLoads.create(msh)    # at the time of the stored state
         self.measures = forms.Measures.create(msh, wheel.facet_tags,
                                               scene.solver.quadrature_degree,
                                               scene.solver.contact_quadrature_degree)
@@ -126,12 +131,18 @@ class RollingProblem:
         """(a_{n+1-alpha_m}, u_{n+1-alpha_f}, v_{n+1-alpha_f}) as UFL expressions of the unknown."""
         return time_integration.levels(self.u, self.u_n, self.v_n, self.a_n, self.integrator)
 
+    def support_factor(self, u):
+        """The support length per reference tread length of the state u (``bedding.counted_per``;
+        ``physics.forms.support_factor``)."""
+        return forms.support_factor(u, ufl.FacetNormal(self.msh), self.scene.bedding.counted_per)
+
     def boundary_terms(self, u_f, v_f, phi):
         """(bedding and friction, axle loads): the terms that are nonlinear in every model kind."""
         m, c = self.measures, self.params
         X = ufl.SpatialCoordinate(self.msh)
         traction = forms.contact_traction(X, u_f, v_f, c.level, c.modulus, c.friction_coefficient,
-                                          c.regularisation_velocity, self.scene.friction.law)
+                                          c.regularisation_velocity, self.scene.friction.law,
+                                          self.support_factor(u_f))
         hub = loads.hub_traction(ufl.FacetNormal(self.msh), u_f, c.hub_length, c.hub_area,
                                  self.loads)
         return (forms.delta_W_contact(traction, phi, m.ds_tread),
@@ -152,40 +163,73 @@ class RollingProblem:
 
     # -- diagnostics at the stored state (u_n, v_n) ---------------------------------------------
     def _build_scalars(self) -> None:
+        """The scalar diagnostics: energies at the stored state (u_n, v_n); contact forces,
+        patch measures and the works of the last step at its force level (u_force, v_force)
+        with the residual's loads, over its increment du."""
         m, c = self.measures, self.params
         lmbda, mu = c.lame_lambda, c.lame_mu
         X = ufl.SpatialCoordinate(self.msh)
-        u, v = self.u_n, self.v_n
+        law = self.scene.friction.law
+        u = self.u_n
         y = X[1] + u[1]
-        traction = forms.contact_traction(X, u, v, c.level, c.modulus, c.friction_coefficient,
-                                          c.regularisation_velocity, self.scene.friction.law)
         E = kinematics.green_strain(u)
-        E_rate = kinematics.green_strain_rate(u, v)
+        uf, vf, du = self.u_force, self.v_force, self.du
+        yf = X[1] + uf[1]
+        traction = forms.contact_traction(X, uf, vf, c.level, c.modulus, c.friction_coefficient,
+                                          c.regularisation_velocity, law, self.support_factor(uf))
+        hub_t = loads.hub_traction(ufl.FacetNormal(self.msh), uf, c.hub_length, c.hub_area,
+                                   self.loads)
+        E_rate = kinematics.green_strain_rate(uf, vf)
         S_v = materials.kelvin_voigt_stress(E_rate, lmbda, mu, c.retardation_time)
-        hub_t = loads.hub_traction(ufl.FacetNormal(self.msh), u, c.hub_length, c.hub_area,
-                                   self.loads_now)
-        slip = forms.slip_velocity(v)
+        F = kinematics.deformation_gradient(uf)
+        slip = forms.slip_velocity(vf)
         scalars = {
             "strain_energy": materials.svk_energy_density(E, lmbda, mu) * m.dx,
-            "bedding_energy": contact.bedding_energy_density(y, c.level, c.modulus) * m.ds_tread,
-            "external_power": ufl.inner(hub_t, v) * m.ds_hub,
-            "viscous_power": ufl.inner(S_v, E_rate) * m.dx,
-            "friction_power": forms.friction_power(traction, v) * m.ds_tread,
+            "bedding_energy": self.support_factor(u)
+            * contact.bedding_energy_density(y, c.level, c.modulus) * m.ds_tread,
             "normal_force": traction[1] * m.ds_tread,
             "tangential_force": traction[0] * m.ds_tread,
-            "contact_length": contact.in_contact(y, c.level) * m.ds_tread,
-            "stick_length": contact.sticking(y, c.level, slip, c.stick_velocity) * m.ds_tread,
+            # the p_n-weighted patch mean of the slip v_x, times F_N
+            "pressure_slip": traction[1] * vf[0] * m.ds_tread,
+            "contact_length": contact.in_contact(yf, c.level) * m.ds_tread,
+            "stick_length": contact.sticking(yf, c.level, slip, c.stick_velocity) * m.ds_tread,
+            # the works of the step's forces over its increment (J/m)
+            "external_work": ufl.inner(hub_t, du) * m.ds_hub,
+            "viscous_work": ufl.inner(F * S_v, ufl.grad(du)) * m.dx,
+            "friction_work": forms.friction_power(traction, du) * m.ds_tread,
+            "bedding_work": traction[1] * du[1] * m.ds_tread,
         }
         if self.gdim == 3:
             scalars["lateral_force"] = traction[2] * m.ds_tread
         self._scalar_forms = {k: compat.create_form(f) for k, f in scalars.items()}
-        # Contact pressure for the XDMF output (interpolated at the P-k nodes).
+        # Contact pressure for the XDMF output (interpolated at the P-k nodes), with the
+        # displacement it is drawn on (the stored state).
         self._pressure_expr = compat.expression(contact.bedding_pressure(y, c.level, c.modulus),
                                                 self.Q)
 
+    def set_force_level(self, old=None, alpha_f: float = 0.0) -> None:
+        """After a step from the dof arrays ``old`` = (u_n, v_n) to the stored (u_n, v_n):
+        (u_force, v_force) = the state at n+1-alpha_f, where the residual evaluated every force
+        but inertia, and du = u_{n+1} - u_n. Without ``old``: the stored state itself and du = 0
+        (a state that no step produced: the start, a push)."""
+        uf, vf, du = self.u_force.x.array, self.v_force.x.array, self.du.x.array
+        u, v = self.u_n.x.array, self.v_n.x.array
+        if old is None:
+            uf[:], vf[:], du[:] = u, v, 0.0
+            return
+        u_old, v_old = old
+        uf[:] = (1.0 - alpha_f) * u + alpha_f * u_old
+        vf[:] = (1.0 - alpha_f) * v + alpha_f * v_old
+        du[:] = u - u_old
+
+    def settle_work(self) -> float:
+        """The settle damping's work over the last step, c v_force^T M du (J/m)."""
+        c = float(self.integrator.settle_damping.value)
+        return c * self.body.quadratic(self.mass_matrix, self.v_force, self.du) if c else 0.0
+
     def scalar(self, name: str) -> float:
-        """One named scalar diagnostic at the stored state (u_n, v_n). The strain energy and the
-        viscous power are the model's (a linearised kind's are those of its K)."""
+        """One named scalar diagnostic (``_build_scalars``). The strain energy and the viscous
+        work are the model's (a linearised kind's are those of its K)."""
         own = getattr(self.model, "scalar", None)
         value = own(name) if own is not None else None
         if value is not None:
@@ -225,17 +269,20 @@ class RollingProblem:
             self._tread = (local, glob, np.arctan2(r[:, 0], -r[:, 1]), X)
         return self._tread
 
-    def patch_rows(self, centre_x: float) -> np.ndarray | None:
-        """The tread nodes in contact at the stored state, gathered on rank 0 (None elsewhere).
+    def patch_rows(self) -> np.ndarray | None:
+        """The tread nodes in contact at the last step's force level (as the residual saw them),
+        gathered on rank 0 (None elsewhere).
 
-        Rows: node, theta, x - centre_x, y, slip v_x, p_n, p_t (Eq. (9) at the node), stick,
+        Rows: node, theta, x - z1 (the centre at that level), y, slip v_x, p_n, p_t (Eq. (9) at
+        the node), stick,
         and in 3D z, slip v_z, p_tz; see ``output.patch_columns``. Nodal values, each node once
         (ghost copies dropped).
         """
         c, law, gdim = self.params, self.scene.friction.law, self.gdim
+        centre_x = self.mass_centre[0] + self.body.dot("x", self.u_force) / self.body.mass
         local, glob, theta, X = self.tread_nodes()
-        u = self.u_n.x.array.reshape(-1, gdim)[local]
-        v = self.v_n.x.array.reshape(-1, gdim)[local]
+        u = self.u_force.x.array.reshape(-1, gdim)[local]
+        v = self.v_force.x.array.reshape(-1, gdim)[local]
         y = X[:, 1] + u[:, 1]
         level, k = float(c.level.value), float(c.modulus.value)
         hit = y < level

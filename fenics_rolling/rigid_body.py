@@ -86,8 +86,6 @@ class RigidBodyIntegrals:
             linear["Ly"] = rho * (Xc[2] * phi[0] - Xc[0] * phi[2]) * dx
             self.H0 = np.array([[scalar(rho * Xc[i] * Xc[j] * dx) for j in range(3)]
                                 for i in range(3)])
-            # reference inertia about the x and y axes through the mass centre
-            self.inertia_xy = (self.H0[1, 1] + self.H0[2, 2], self.H0[0, 0] + self.H0[2, 2])
         self.vectors = {k: compat.assemble_vector_new(compat.create_form(f))
                         for k, f in linear.items()}
         mass = rho * ufl.inner(trial, phi) * dx
@@ -101,15 +99,37 @@ class RigidBodyIntegrals:
                                   * dx)
             self.C_cross_x = matrix(rho * (trial[1] * phi[2] - trial[2] * phi[1]) * dx)
             self.C_cross_y = matrix(rho * (trial[2] * phi[0] - trial[0] * phi[2]) * dx)
+            # int rho u_i u_j for the inertia tensor: the scalar mass matrix on one component's
+            # space (a ninth of a vector one), and each component's dofs in V's array
+            component, first = V.sub(0).collapse()
+            # V is blocked: every component's collapse numbers the nodes alike, at dof 3 node + i
+            self.component_dofs = [np.asarray(first) + i for i in range(3)]
+            if not np.array_equal(np.asarray(V.sub(2).collapse()[1]), self.component_dofs[2]):
+                raise RuntimeError("rigid_body: the vector space's components are not blocked")
+            self._components = [fem.Function(component) for _ in range(3)]
+            self.M_scalar = matrix(rho * ufl.TrialFunction(component)
+                                   * ufl.TestFunction(component) * dx)
         self._work = self.M_body.createVecRight()
+        self._scalar_work = self.M_scalar.createVecRight() if gdim == 3 else None
 
-    def quadratic(self, A, x: fem.Function, y: fem.Function) -> float:
-        """x^T A y."""
-        A.mult(compat.petsc_vector(x), self._work)
-        return self._work.dot(compat.petsc_vector(y))
+    def quadratic(self, A, x: fem.Function, y: fem.Function, scalar: bool = False) -> float:
+        """x^T A y (``scalar``: of functions in the one-component space)."""
+        work = self._scalar_work if scalar else self._work
+        A.mult(compat.petsc_vector(x), work)
+        return work.dot(compat.petsc_vector(y))
 
     def dot(self, name: str, f: fem.Function) -> float:
         return self.vectors[name].dot(compat.petsc_vector(f))
+
+    def second_moments(self, u: fem.Function, ubar) -> np.ndarray:
+        """S_ij = int rho r_i r_j with r = x - z (3D): H0 + h_ij.u + h_ji.u + int rho u_i u_j
+        - m ubar_i ubar_j."""
+        for f, dofs in zip(self._components, self.component_dofs):
+            f.x.array[:] = u.x.array[dofs]
+        Hu = np.array([[self.dot(f"H{i}{j}", u) for j in range(3)] for i in range(3)])
+        uu = np.array([[self.quadratic(self.M_scalar, a, b, scalar=True) for b in
+                        self._components] for a in self._components])
+        return self.H0 + Hu + Hu.T + uu - self.mass * np.outer(ubar, ubar)
 
     def kinetic_energy(self, v: fem.Function) -> float:
         """1/2 int rho |v|^2 dX, axle mass included (J/m)."""
@@ -131,11 +151,13 @@ class RigidBodyIntegrals:
                  + self.quadratic(self.M_plane, u, u) - mass * (ubar[0]**2 + ubar[1]**2))
         body = RigidBody(centre, vbar, math.atan2(s, c), ang_mom / polar, ang_mom, polar)
         if self.gdim == 3:
-            body.omega_x, body.omega_y = (
-                (self.dot(f"L{a}", v) + self.quadratic(C, u, v)
-                 - mass * (ubar[i] * vbar[j] - ubar[j] * vbar[i])) / inertia
-                for a, C, (i, j), inertia in zip("xy", (self.C_cross_x, self.C_cross_y),
-                                                  ((1, 2), (2, 0)), self.inertia_xy))
+            L = np.array([self.dot(f"L{a}", v) + self.quadratic(C, u, v)
+                          - mass * (ubar[i] * vbar[j] - ubar[j] * vbar[i])
+                          for a, C, (i, j) in zip("xy", (self.C_cross_x, self.C_cross_y),
+                                                  ((1, 2), (2, 0)))] + [ang_mom])
+            S = self.second_moments(u, np.array(ubar))
+            inertia = np.trace(S) * np.eye(3) - S
+            body.omega_x, body.omega_y, body.omega_z = np.linalg.solve(inertia, L)
             H = self.H0 + np.array([[self.dot(f"H{i}{j}", u) for j in range(3)]
                                     for i in range(3)])
             left, _, right = np.linalg.svd(H)

@@ -8,6 +8,7 @@ module, never the reverse).
 
 from __future__ import annotations
 
+import pathlib
 import platform
 import signal
 import sys
@@ -71,40 +72,80 @@ def _say(comm, message: str, stream=sys.stdout) -> None:
         print(message, file=stream, flush=True)
 
 
-def run(scene, out: str, *, force: bool = False, progress: bool = True,
-        scene_source: str = "", comm=None) -> int:
-    """Run ``scene`` into folder ``out`` (on ``comm``, default MPI.COMM_WORLD); returns the
-    process exit status."""
+def resume(folder: str, overrides=(), *, progress: bool = True, comm=None) -> int:
+    """Continue the run in ``folder`` from its checkpoint, in place, with the ``--set``
+    ``overrides`` (``checkpoint.RESUMABLE`` keys only); returns the exit status."""
     from mpi4py import MPI
 
-    from fenics_rolling import models, output, profiling, run_folder
+    from fenics_rolling import checkpoint, run_folder
+    from fenics_rolling.scene import SceneError, load_scene
+
+    comm = MPI.COMM_WORLD if comm is None else comm
+    try:
+        if not pathlib.Path(folder).is_dir():
+            raise checkpoint.CheckpointError(f"--resume {folder}: no such run folder")
+        meta = run_folder.read_json(pathlib.Path(folder) / run_folder.SUMMARY, missing_ok=False)
+        state, fields = checkpoint.load(folder)
+        scene = load_scene(None, overrides, data=meta.get("scene", {}))
+        checkpoint.check_scene(state, scene, folder)
+    except (run_folder.FolderError, checkpoint.CheckpointError) as err:
+        _say(comm, f"fenics-rolling: {err}", sys.stderr)
+        return EXIT_BAD_INPUT
+    except SceneError as err:
+        _say(comm, f"fenics-rolling: scene error: {err}", sys.stderr)
+        return EXIT_BAD_INPUT
+    return run(scene, folder, progress=progress, comm=comm,
+               scene_source=meta.get("scene_source", ""), resume_from=(state, fields, meta))
+
+
+def run(scene, out: str, *, force: bool = False, progress: bool = True,
+        scene_source: str = "", comm=None, resume_from=None) -> int:
+    """Run ``scene`` into folder ``out`` (on ``comm``, default MPI.COMM_WORLD); returns the
+    process exit status. ``resume_from``: (state, fields, run.json) of a checkpoint in ``out``,
+    which the run continues in place."""
+    from mpi4py import MPI
+
+    from fenics_rolling import checkpoint, models, output, profiling, run_folder
     from fenics_rolling.scene import scene_to_dict
     from fenics_rolling.simulation import RunDiverged, RunInterrupted, Simulation
     from fenics_rolling.solvers import select
     from fenics_rolling.summary import summarise
 
     comm = MPI.COMM_WORLD if comm is None else comm
-    try:
-        folder = run_folder.prepare(out, force, comm)
-    except run_folder.FolderError as err:
-        _say(comm, f"fenics-rolling: {err}", sys.stderr)
-        return EXIT_BAD_INPUT
+    if resume_from is None:
+        try:
+            folder = run_folder.prepare(out, force, comm)
+        except run_folder.FolderError as err:
+            _say(comm, f"fenics-rolling: {err}", sys.stderr)
+            return EXIT_BAD_INPUT
+    else:
+        folder = pathlib.Path(out)
     stop = _StopFlag()
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     meta = {"status": "running", "scene_source": scene_source, "started": started,
             "scene": scene_to_dict(scene), "versions": versions(), "processes": comm.size}
+    if resume_from is not None:
+        meta["started"] = resume_from[2].get("started", started)
     files = sim = summary = None
     code = 0
     try:
         profile = profiling.Profile(comm)
         problem = models.create_problem(scene, comm)
+        if resume_from is not None:
+            checkpoint.check(resume_from[0], scene, problem.num_dofs, comm.size, folder)
         solver = select.create_solver(problem)
         probes = output.ProbeSet(problem.msh, scene.output.probes, scene.reference_centre,
                                  scene.wheel.outer_radius)
         with profiling.timer("output"):
-            files = output.RunOutput(folder, comm, problem.msh, scene.output.fields)
+            files = output.RunOutput(folder, comm, problem.msh, scene.output.fields,
+                                     None if resume_from is None else resume_from[0]["lines"])
         recorder = output.Recorder(files, probes, scene.output.every, progress, comm)
-        sim = Simulation(scene, problem, solver, recorder, stop, profile)
+        sim = Simulation(scene, problem, solver, recorder, stop, profile,
+                         checkpoint.Checkpointer(folder, comm, scene.output.checkpoint_every))
+        if resume_from is not None:
+            checkpoint.restore(sim, *resume_from[:2])
+            _say(comm, f"fenics-rolling: resuming {folder}/ at t = {sim.t:.6g} s "
+                       f"(step {sim.stats['steps']}, {sim.phase})")
         meta["dofs"] = problem.num_dofs
         files.write_json(meta)
         _say(comm, f"fenics-rolling: {scene_source} -> {folder}/ on {comm.size} process(es), "
@@ -112,6 +153,9 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
         sim.run()
     except output.ProbeOutside as err:
         _say(comm, f"fenics-rolling: scene error: {err}", sys.stderr)
+        code = EXIT_BAD_INPUT
+    except checkpoint.CheckpointError as err:
+        _say(comm, f"fenics-rolling: {err}", sys.stderr)
         code = EXIT_BAD_INPUT
     except RunDiverged as err:
         _say(comm, f"fenics-rolling: diverged: {err}", sys.stderr)

@@ -38,6 +38,8 @@ Example:
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 import os
 from collections.abc import Sequence
@@ -54,6 +56,7 @@ from fenics_rolling.scene_toml import (
     num,
     points,
     quantity,
+    noting_defaults,
     read_sections,
     scene_to_dict,
     scene_to_toml,
@@ -92,6 +95,10 @@ class Wheel(Section):
                  f"must be < wheel.outer_radius ({num(self.outer_radius)})")
 
 
+#: mesh.tread_size = "auto" is this fraction of mesh.size.
+TREAD_SIZE_FRACTION = 0.5
+
+
 @dataclass(frozen=True)
 class Mesh(Section):
     """Discretisation of the wheel.
@@ -102,17 +109,20 @@ class Mesh(Section):
         dim: Spatial dimension (-): 2 (plane strain, per metre of width) or 3 (a tyre of
             ``wheel.width``, totals).
         tread_size: Element size at the tread (m), > 0 and <= size; the size grows from it to
-            ``size`` over half the tyre's thickness (resolves the contact patch).
+            ``size`` over half the tyre's thickness (resolves the contact patch). "auto" (the
+            default): ``TREAD_SIZE_FRACTION`` of ``size``.
     """
 
     size: float = quantity("m", gt=0.0)
     degree: int = integer("-", choices=(1, 2))
     dim: int = integer("-", choices=(2, 3))
-    tread_size: float = quantity("m", gt=0.0)
+    tread_size: float = quantity("m", gt=0.0, auto=True)
 
     def __post_init__(self) -> None:
         # the sizes and their relation before degree and dim: the order errors are reported in
         validate(self, "size", "tread_size")
+        if self.tread_size == "auto":
+            object.__setattr__(self, "tread_size", TREAD_SIZE_FRACTION * self.size)
         if self.tread_size > self.size:
             fail("mesh.tread_size", self.tread_size, f"must be <= mesh.size ({num(self.size)})")
         validate(self, "degree", "dim")
@@ -158,10 +168,14 @@ class Bedding(Section):
     Attributes:
         modulus: Winkler modulus (Pa/m = N/m^3), > 0; also the contact penalty.
         level: Height of the undeformed support line (m), any finite value (y axis up).
+        counted_per: ``"support"`` (the default: k g is the pressure per unit length of
+            support, Winkler's springs standing on it) or ``"reference"`` (per unit reference
+            length of tread, one spring per material point); see ``physics.contact``.
     """
 
     modulus: float = quantity("Pa/m", gt=0.0)
     level: float = quantity("m")
+    counted_per: str = choice(("support", "reference"))
 
 
 @dataclass(frozen=True)
@@ -273,13 +287,18 @@ class Output(Section):
     Attributes:
         every: Write output every this many time steps (-), >= 1.
         probes: Reference points ``(x, y)`` (m) whose motion is recorded; each must lie in the
-            reference annulus of the wheel (checked by `Scene`). May be empty.
+            reference annulus of the wheel (checked by `Scene`). May be empty. "auto" (the
+            default): ``default_probes`` of the wheel.
         fields: Whether to write XDMF fields.
+        checkpoint_every: Write the full state (``checkpoint.npz``, for ``run --resume``) every
+            this many steps (-), >= 0; it is written whenever the run stops as well, and 0
+            writes it only then.
     """
 
     every: int = integer("-", ge=1)
     probes: tuple[tuple[float, float], ...] = points("m")
     fields: bool = flag()
+    checkpoint_every: int = integer("-", ge=0)
 
 
 @dataclass(frozen=True)
@@ -370,6 +389,9 @@ class Scene:
             fail("model.sides", self.model.sides,
                  "must be 'free' in 2D (mesh.dim = 2), which is plane strain already")
         cx, cy = self.reference_centre
+        if self.output.probes == "auto":
+            object.__setattr__(self, "output", dataclasses.replace(
+                self.output, probes=default_probes(wheel, (cx, cy))))
         low, high = wheel.hub_radius - PROBE_TOLERANCE, wheel.outer_radius + PROBE_TOLERANCE
         for i, (x, y) in enumerate(self.output.probes):
             if not low <= math.hypot(x - cx, y - cy) <= high:
@@ -393,17 +415,27 @@ class Scene:
         )
 
 
+def default_probes(wheel: Wheel, centre: tuple[float, float]) -> tuple[tuple[float, float], ...]:
+    """The probes of ``output.probes = "auto"``, placed relative to the wheel: the lowest tread
+    point (where the wheel first touches the bedding), the point a sixth of the tyre's thickness
+    above it, and the foremost tread point (at the centre's height)."""
+    cx, cy = centre
+    R, thickness = wheel.outer_radius, wheel.outer_radius - wheel.hub_radius
+    return ((cx, cy - R), (cx, cy - R + thickness / 6.0), (cx + R, cy))
+
+
 def load_scene(
-    path: str | os.PathLike[str] | None = None, overrides: Sequence[str] = ()
+    path: str | os.PathLike[str] | None = None, overrides: Sequence[str] = (), data=None
 ) -> Scene:
     """Load and validate a scene.
 
     Args:
-        path: TOML scene file; ``None`` loads the embedded default scene. Keys missing from the
-            file take their default values.
+        path: TOML scene file; ``None`` loads the embedded default scene (or ``data``). Keys
+            missing from the file take their default values.
         overrides: ``--set`` strings ``section.key=value``, applied in order after the file. The
             value is parsed as a TOML value; if that fails it is taken as a bare string (so
             ``model.kind=nonlinear`` and ``output.probes=[[0.0,0.0]]`` both work).
+        data: instead of a file, the tables ``{section: {key: value}}`` (a run.json's "scene").
 
     Returns:
         The validated scene.
@@ -412,4 +444,8 @@ def load_scene(
         SceneError: If the file cannot be read or parsed, or any value is invalid.
         TypeError: If ``overrides`` is a single string rather than a sequence of strings.
     """
-    return Scene(**read_sections(path, overrides, SECTIONS))
+    sections, given = read_sections(path, overrides, SECTIONS, data)
+    try:
+        return Scene(**sections)
+    except SceneError as err:
+        raise noting_defaults(err, given) from None

@@ -121,11 +121,16 @@ def _declare(unit: str, check: Check) -> Any:
 
 
 def quantity(unit: str, *, gt: Bound = None, ge: Bound = None, lt: Bound = None,
-             le: Bound = None) -> Any:
+             le: Bound = None, auto: bool = False) -> Any:
     """A float key in ``unit`` within the given bounds (none: any finite value). Ints are
-    accepted and converted; bools, other types and non-finite values are not."""
+    accepted and converted; bools, other types and non-finite values are not. With ``auto``
+    the string "auto" is accepted too (the section resolves it from other keys)."""
 
-    def check(name: str, value: Any) -> float:
+    def check(name: str, value: Any) -> float | str:
+        if auto and value == "auto":
+            return value
+        if auto and isinstance(value, str):
+            fail(name, value, "must be 'auto' or a number")
         result = _to_float(name, value)
         _check_range(name, result, gt, ge, lt, le)
         return result
@@ -171,11 +176,13 @@ def flag(unit: str = "-") -> Any:
 
 def points(unit: str) -> Any:
     """A list of ``[x, y]`` pairs of finite numbers in ``unit``, stored as a tuple of float
-    pairs; may be empty."""
+    pairs; may be empty; or "auto" (the scene resolves it from the wheel)."""
 
-    def check(name: str, value: Any) -> tuple[tuple[float, float], ...]:
+    def check(name: str, value: Any) -> tuple[tuple[float, float], ...] | str:
+        if value == "auto":
+            return value
         if not _is_list(value):
-            fail(name, value, "must be a list of [x, y] pairs")
+            fail(name, value, "must be 'auto' or a list of [x, y] pairs")
         converted = []
         for i, pair in enumerate(value):
             item = f"{name}[{i}]"
@@ -282,17 +289,29 @@ def _parse_override(item: str, sections: Mapping[str, type]) -> tuple[str, str, 
     return section, key, value
 
 
+def noting_defaults(err: SceneError, given: set[str]) -> SceneError:
+    """``err``, saying so where the key it names is not one the user gave (``given``: their
+    "section.key" names): a default that conflicts with the user's other values."""
+    name = str(err).split(" = ", 1)[0].split("[", 1)[0]
+    if "." not in name or " " in name or name in given:
+        return err
+    return SceneError(f"{err} ({name} is the default's value, not one you set: set {name} to "
+                      "change it)")
+
+
 def read_sections(
     path: str | os.PathLike[str] | None,
     overrides: Sequence[str],
     sections: Mapping[str, type],
-) -> dict[str, Any]:
+    data: Mapping[str, Any] | None = None,
+) -> tuple[dict[str, Any], set[str]]:
     """The validated section objects ``{name: sections[name](**table)}`` of the embedded default
-    scene updated by the file ``path`` and then by the ``--set`` strings ``overrides``, as
-    `fenics_rolling.scene.load_scene` describes."""
+    scene updated by the file ``path`` (or the tables ``data``, e.g. a run.json's resolved
+    scene) and then by the ``--set`` strings ``overrides``, as
+    `fenics_rolling.scene.load_scene` describes, and the "section.key" names the user gave."""
     if isinstance(overrides, str):
         raise TypeError("overrides must be a sequence of strings, not a single string")
-    user: dict[str, Any] = {} if path is None else _read_toml(Path(path))
+    user: dict[str, Any] = dict(data or {}) if path is None else _read_toml(Path(path))
     _check_structure(user, sections)
     user = {section: dict(table) for section, table in user.items()}
     for item in overrides:
@@ -301,14 +320,18 @@ def read_sections(
     data = _default_data(sections)
     for section, table in user.items():
         data[section].update(table)
+    given = {f"{section}.{key}" for section, table in user.items() for key in table}
     built = {}
     for name, cls in sections.items():
         table = data[name]
         missing = sorted(set(_allowed_keys(cls)) - set(table))
         if missing:
             raise SceneError(f"section '{name}' is missing keys: {', '.join(missing)}")
-        built[name] = cls(**table)
-    return built
+        try:
+            built[name] = cls(**table)
+        except SceneError as err:
+            raise noting_defaults(err, given) from None
+    return built, given
 
 
 # --------------------------------------------------------------------------------------------

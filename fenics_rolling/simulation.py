@@ -16,6 +16,14 @@ Steps that do not converge are retried with half the step; after a run of easy s
 still fails at ``time.dt_min`` or after ``solver.max_retries`` halvings stops the run
 (``RunDiverged``).
 
+Besides convergence, the physics limits the step (``StepLimit``): a tread point must not pass
+more than one tread element (``mesh.tread_size``), nor a quarter of the contact length, in one
+step, or the patch is not resolved in time (a fast-spinning wheel turned 10 degrees a step at
+2 ms, and its contact forces were a multiple of the weight at one instant and zero the next).
+The step is time.dt / 2^k for the smallest k that meets this at the rotation rate at the start
+of the step; the run warns once where it cuts time.dt, and run.json's ``step_control`` says
+how many steps it cut and to what.
+
 ``Simulation`` receives its problem, solver and recorder (``Simulation.from_scene`` builds them
 for a scene); each step's row comes from ``audit.TimeSeries``.
 """
@@ -23,6 +31,7 @@ for a scene); each step's row comes from ``audit.TimeSeries``.
 from __future__ import annotations
 
 import logging
+import math
 
 import numpy as np
 from mpi4py import MPI
@@ -41,6 +50,51 @@ logger = logging.getLogger(__name__)
 
 EASY_ITERATIONS = 4
 EASY_STEPS_TO_GROW = 5
+#: A tread point travels at most this many tread elements (mesh.tread_size) in one step ...
+TREAD_ELEMENTS_PER_STEP = 1.0
+#: ... and at most this part of the contact length.
+CONTACT_LENGTH_PER_STEP = 0.25
+
+
+class StepLimit:
+    """The largest step time.dt / 2^k over which the tread travels at most
+    ``TREAD_ELEMENTS_PER_STEP`` tread elements and ``CONTACT_LENGTH_PER_STEP`` of the contact
+    length, at the wheel's rotation rate omega (tread speed |omega| R relative to the centre)."""
+
+    def __init__(self, scene, comm):
+        self.scene, self.comm = scene, comm
+        self.limited_steps = 0
+        self.smallest = scene.time.dt
+        self.warning: str | None = None
+
+    def __call__(self, omega: float, contact_length: float, t: float) -> float:
+        sc = self.scene
+        travel = TREAD_ELEMENTS_PER_STEP * sc.mesh.tread_size
+        if contact_length > 0.0:
+            travel = min(travel, CONTACT_LENGTH_PER_STEP * contact_length)
+        speed = abs(omega) * sc.wheel.outer_radius
+        dt = sc.time.dt
+        if speed * dt <= travel:
+            return dt
+        k = math.ceil(math.log2(speed * dt / travel))
+        limit = dt / 2**k
+        self.limited_steps += 1
+        self.smallest = min(self.smallest, limit)
+        if self.warning is None:
+            self.warning = (
+                f"time.dt = {dt:.3g} s is too long for the rotation: at t = {t:.4g} s the wheel "
+                f"turns at {abs(omega):.3g} rad/s and its tread would travel "
+                f"{1e3 * speed * dt:.3g} mm a step, more than {1e3 * travel:.3g} mm (one tread "
+                f"element, mesh.tread_size, or a quarter of the contact length); the steps are "
+                f"cut to time.dt / 2^k from here on (run.json: step_control)")
+            if self.comm.rank == 0:
+                logger.warning(self.warning)
+        return limit
+
+    def summary(self) -> dict:
+        return {"limited_steps": self.limited_steps, "smallest_dt": self.smallest,
+                "tread_elements_per_step": TREAD_ELEMENTS_PER_STEP,
+                "contact_length_per_step": CONTACT_LENGTH_PER_STEP}
 
 
 class RunDiverged(RuntimeError):
@@ -55,9 +109,10 @@ class Simulation:
     """Runs one scene's problem with its solver; ``stop_requested`` is a callable -> bool."""
 
     def __init__(self, scene: Scene, problem, solver, recorder: Recorder | None = None,
-                 stop_requested=None, profile: profiling.Profile | None = None):
+                 stop_requested=None, profile: profiling.Profile | None = None,
+                 checkpointer=None):
         """``profile``: started before the mesh and the problem were built, so that it holds
-        them (a new one otherwise)."""
+        them (a new one otherwise); ``checkpointer``: a ``checkpoint.Checkpointer`` or None."""
         self.profile = profile or profiling.Profile(problem.comm)
         self.scene, self.problem, self.solver = scene, problem, solver
         self.comm = problem.comm
@@ -68,6 +123,11 @@ class Simulation:
         self.damping = settle.SettleDamping(scene, problem)
         self.series = TimeSeries(problem)
         self.validity = LinearValidity(scene, self.comm)
+        self.step_limit = StepLimit(scene, self.comm)
+        self.option_warnings: list[str] = []
+        self.checkpointer = checkpointer
+        #: where the run was resumed from checkpoints ({"t", "step"} each)
+        self.resumes: list[dict] = []
         self.accelerate = ConsistentAcceleration(problem, solver.b)
         self.scheme = time_integration.genalpha_parameters(scene.time.integrator,
                                                            scene.time.rho_inf)
@@ -84,7 +144,6 @@ class Simulation:
         self.message = ""
         self._easy = 0
         self.settle_end = scene.time.settle_time
-        self._step_omega = 0.0
 
     @classmethod
     def from_scene(cls, scene: Scene, comm: MPI.Comm = MPI.COMM_WORLD,
@@ -98,6 +157,13 @@ class Simulation:
     @property
     def weight(self) -> float:
         return self.problem.weight
+
+    @property
+    def warnings(self) -> list[str]:
+        """The run's warnings: the linear kind's validity, the step limit, PETSc options that
+        had no effect (known at the end of the run)."""
+        return (self.validity.warnings + ([self.step_limit.warning] if self.step_limit.warning
+                                          else []) + self.option_warnings)
 
     @property
     def end_time(self) -> float:
@@ -130,16 +196,19 @@ class Simulation:
             self.stats["failed_solves"] += 1
             u[:] = u_n
             return result
+        old = (u_n.copy(), v_n.copy())
         time_integration.advance(u, u_n, v_n, a_n, dt, beta, gamma)
+        p.set_force_level(old, alpha_f)
         return result
 
     def _step(self, t_target: float) -> None:
         """Advance to at most ``t_target`` with one accepted step (retrying smaller steps)."""
-        omega = self._omega() if self.scene.loads.braking_moment > 0 else 0.0
-        self._step_omega = omega
+        omega = self._omega()
+        limit = self.step_limit(omega, self.rows[-1]["contact_length"] / self.scene.width,
+                                self.t)
         retries = 0
         while True:
-            dt = min(self.dt, t_target - self.t)
+            dt = min(self.dt, limit, t_target - self.t)
             result = self._try_step(dt, omega)
             if result.converged:
                 break
@@ -175,14 +244,14 @@ class Simulation:
 
     def _record(self, dt: float, iterations: int, retries: int) -> None:
         with profiling.timer("rigid-body integrals"):
-            # the braking moment at t_n+1 is the one the step applied (explicit in omega)
-            row = self.series.row(self.t, self.phase, self.load_levels(self.t, self._step_omega),
-                                  dt, iterations, retries)
+            row = self.series.row(self.t, self.phase, dt, iterations, retries)
         self.rows.append(row)
         self.validity.check(row["alpha"], self.t)
         if self.phase == "settle":
             self.damping.adapt(self.t, self.scene.reference_centre[1] - row["z2"])
         self.recorder.record(self.problem, row, self.end_time)
+        if self.checkpointer is not None and dt > 0.0:
+            self.checkpointer.step(self)
 
     # -- the run ------------------------------------------------------------------------------
     def set_rigid_velocity(self, velocity: tuple[float, float], omega: float) -> None:
@@ -220,6 +289,7 @@ class Simulation:
         p = self.problem
         if not self.rows:
             p.integrator.settle_damping.value = self.damping.value
+            p.set_force_level()
             self._record(0.0, 0, 0)
         self._advance(self.settle_end)
         if self.weight > 0.0:
@@ -249,7 +319,7 @@ class Simulation:
             height = p.rigid_body().centre[1] - self.scene.bedding.level
             self.set_rigid_velocity((speed, 0.0), speed / height)
             self.consistent_acceleration()
-            self.series.restart_powers(self.load_levels(self.t, self._omega()))
+            p.set_force_level()
 
     def drive(self, t_end: float | None = None) -> None:
         """Drive phase up to ``t_end`` (default: the scene's end)."""
@@ -257,19 +327,29 @@ class Simulation:
         self._advance(self.end_time if t_end is None else t_end)
 
     def run(self) -> None:
-        """Run settle and drive; sets ``status``; raises RunDiverged / RunInterrupted."""
+        """Run settle and drive (from where a restored checkpoint left off); sets ``status``;
+        raises RunDiverged / RunInterrupted. The checkpoint is written where the run stops (all
+        ranks agree there; not on a second Ctrl-C, which stops a rank anywhere)."""
+        stopped = False
         try:
-            self.settle()
+            if self.phase == "settle":
+                self.settle()
             self.drive()
-            self.status = "completed"
+            self.status, stopped = "completed", True
         except RunDiverged as err:
-            self.status, self.message = "diverged", str(err)
+            self.status, self.message, stopped = "diverged", str(err), True
             raise
         except RunInterrupted as err:
-            self.status, self.message = "interrupted", str(err)
+            self.status, self.message, stopped = "interrupted", str(err), True
             raise
         finally:
             self.recorder.finish(self.problem, self.t)
+            if stopped and self.checkpointer is not None and self.rows:
+                self.checkpointer.write(self)
+            self.option_warnings = select.unused_options(self.solver)
+            if self.comm.rank == 0:
+                for line in self.option_warnings:
+                    logger.warning(line)
 
     def _advance(self, t_target: float) -> None:
         eps = 1e-9 * max(self.scene.time.dt, 1e-12)

@@ -11,7 +11,7 @@ be checked on hand-made series. Errors against a reference:
   (from three runs that halve dt, no reference needed), ``pareto_front`` (cost against error).
 
 A run's own health: ``energy_measures`` (how far its energy audit, ``energy_residual`` =
-Delta(K + U + B + V_g) - W_ext + D, misses closing, against the run's energy scale) and
+Delta(K + U + V_g) - W_ext - W_bed + D, misses closing, against the run's energy scale) and
 ``chatter`` (the step-to-step alternating part of F_T). It imports no dolfinx.
 """
 

@@ -28,9 +28,10 @@ def test_default_scene_runs_in_the_papers_regime():
     assert 0.8 < np.mean(mu) < 1.0
     assert np.mean(slip) < 0.0
     assert 0.1 < v[-1] < 1.5
-    # the energy audit over the drive (1 % of the moment's work, as in test_dynamics)
-    t, moment = column(sim, "moment", "drive")
-    _, omega = column(sim, "omega", "drive")
+    # the energy audit over the drive: 2 % of the kinetic energy gained and the Kelvin-Voigt
+    # dissipation, as in test_dynamics (the whole run's residual is 0.5 % of that)
     drive = [r for r in sim.rows if r["phase"] == "drive"]
-    drift = drive[-1]["energy_residual"] - drive[0]["energy_residual"]
-    assert abs(drift) < 1e-2 * np.trapz(moment * omega, t)
+    gained = {k: drive[-1][k] - drive[0][k] for k in ("energy_residual", "kinetic_energy",
+                                                      "viscous_dissipation")}
+    assert abs(gained["energy_residual"]) < 2e-2 * (gained["kinetic_energy"]
+                                                    + gained["viscous_dissipation"])

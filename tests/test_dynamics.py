@@ -182,18 +182,21 @@ def test_free_rolling_wheel_comes_to_rest():
 @pytest.mark.parametrize("kind", KINDS)
 def test_energy_audit_balances_over_the_drive(kind):
     """Driven soft wheel with stick/slip: the energy residual over the drive phase stays within
-    1 % of the work the axle moment puts in (the issue's bound). What remains is the
-    O(dt^2) error of the trapezoidal time integrals and the numerical dissipation of
-    generalised-alpha (rho_inf = 0.8) on the contact vibrations."""
+    2 % of the kinetic energy gained plus the Kelvin–Voigt dissipation (measured 0.7 %: -0.040
+    J/m against 5.45 + 0.36 J/m), not of the gross work (the moment's 130 J/m, most of which
+    F_Z and friction take). The works are booked at the force level, so what remains is the
+    integrator's error on the conservative forces and the numerical dissipation of
+    generalised-alpha (rho_inf = 0.8) on the contact vibrations. A load 1 % off in magnitude
+    would move the residual by 0.3 J/m, five times the bound."""
     sim = simulation(f"model.kind={kind}", "time.drive_time=0.3")
     sim.run()
-    t, moment = column(sim, "moment", "drive")
-    _, omega = column(sim, "omega", "drive")
-    work_in = float(np.trapz(moment * omega, t))
-    assert work_in > 10.0
     drive = [r for r in sim.rows if r["phase"] == "drive"]
-    drift = drive[-1]["energy_residual"] - drive[0]["energy_residual"]
-    assert abs(drift) < 1e-2 * work_in
+
+    def gained(name):
+        return drive[-1][name] - drive[0][name]
+
+    scale = gained("kinetic_energy") + gained("viscous_dissipation")
+    assert gained("kinetic_energy") > 1.0
+    assert abs(gained("energy_residual")) < 2e-2 * scale
     # dissipation is real and positive, and friction takes most of the input (spinning wheel)
-    assert drive[-1]["friction_dissipation"] > drive[0]["friction_dissipation"]
-    assert drive[-1]["viscous_dissipation"] >= drive[0]["viscous_dissipation"]
+    assert gained("friction_dissipation") > 10.0 * gained("viscous_dissipation") > 0.0

@@ -175,7 +175,7 @@ BAD_FILES = [
     ("[output]\nprobes = [[0.0, 0.3]]\n", "output.probes[0] = [0.0, 0.3]: must lie in the wheel"),
     ("[output]\nprobes = [[1.0]]\n", "output.probes[0] = [1.0]: must be an [x, y] pair"),
     ('[output]\nprobes = [[0.0, "a"]]\n', "output.probes[0][1] = 'a': must be a number"),
-    ("[output]\nprobes = 1.0\n", "output.probes = 1.0: must be a list of [x, y] pairs"),
+    ("[output]\nprobes = 1.0\n", "output.probes = 1.0: must be 'auto' or a list of [x, y] pairs"),
     ('[solver]\nsnes_type = "ksponly"\n', "solver.snes_type = 'ksponly'"),
     ("[solver]\nmax_retries = -1\n", "solver.max_retries = -1: must be >= 0"),
 ]
@@ -286,3 +286,33 @@ def test_first_error_reported(overrides: list[str], message: str) -> None:
     with pytest.raises(SceneError) as info:
         load_scene(None, overrides)
     assert str(info.value).startswith(message)
+
+
+def test_defaults_follow_the_users_wheel_and_mesh() -> None:
+    """The default probes are placed on the user's wheel (the lowest tread point, a sixth of
+    the tyre above it, the foremost tread point) and the default tread size is half the user's
+    mesh size: a smaller wheel or a finer mesh needs no other key (issue 15 found both
+    stopping the run on keys the user never set)."""
+    scene = load_scene(None, ["wheel.outer_radius=0.25", "mesh.size=0.006"])
+    cx, cy = scene.reference_centre
+    assert scene.mesh.tread_size == 0.003
+    assert scene.output.probes == ((cx, cy - 0.25), (cx, cy - 0.25 + 0.07 / 6), (cx + 0.25, cy))
+    raised = load_scene(None, ["bedding.level=1.0", "wheel.initial_gap=0.01"])
+    assert raised.output.probes[0] == (0.0, 1.01)          # on the tread, above the gap
+    assert load_scene(None, ["mesh.tread_size=0.005"]).mesh.tread_size == 0.005
+
+
+def test_an_error_on_a_default_says_so_and_what_to_set() -> None:
+    """A default that conflicts with the user's values is named as a default, with the key to
+    set; an error on a key the user set reads as before."""
+    with pytest.raises(SceneError) as info:
+        load_scene(None, ["wheel.outer_radius=0.2"])
+    assert str(info.value) == (
+        "mesh.size = 0.018: must be <= (wheel.outer_radius - wheel.hub_radius)/2 = 0.01 "
+        "(mesh.size is the default's value, not one you set: set mesh.size to change it)")
+    with pytest.raises(SceneError) as info:
+        load_scene(None, ["wheel.outer_radius=0.2", "mesh.size=0.05"])
+    assert str(info.value).endswith("= 0.01")
+    with pytest.raises(SceneError) as info:
+        load_scene(None, ["mesh.tread_size=fast"])
+    assert str(info.value) == "mesh.tread_size = 'fast': must be 'auto' or a number"

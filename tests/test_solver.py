@@ -35,3 +35,39 @@ def test_command_line_options_override_the_scene():
         options.delValue("rolling_snes_type")
     assert sim.solver.snes.getTolerances()[3] == 7
     assert sim.solver.type == "newtonls"
+
+
+def test_condensed_solver_takes_the_snes_options():
+    """The default (condensed) solver reads -rolling_snes_max_it, _rtol, _atol as PETSc's
+    Newton would: they act on it (an earlier version ignored them silently)."""
+    options = PETSc.Options()
+    options["rolling_snes_max_it"] = 3
+    options["rolling_snes_atol"] = 0.25
+    options["rolling_snes_rtol"] = 1e-3
+    try:
+        sim = simulation("time.settle_time=0.02", "loads.ramp_time=0.01", "time.drive_time=0.0")
+    finally:
+        for name in ("rolling_snes_max_it", "rolling_snes_atol", "rolling_snes_rtol"):
+            options.delValue(name)
+    condensed = sim.solver.primary
+    assert (condensed.max_iterations, condensed.atol, condensed.rtol) == (3, 0.25, 1e-3)
+    sim.run()
+    assert sim.stats["max_newton_iterations"] <= 3 or sim.solver.fallbacks > 0
+    assert sim.warnings == []
+
+
+def test_an_option_without_effect_is_named():
+    """A -rolling_* option that no solver of the run read gets one warning line naming it, as
+    PETSc's -options_left would; one that acted does not."""
+    options = PETSc.Options()
+    options["rolling_ksp_type"] = "gmres"
+    options["rolling_snes_max_it"] = 20
+    try:
+        sim = simulation("time.settle_time=0.02", "loads.ramp_time=0.01", "time.drive_time=0.0")
+        sim.run()
+    finally:
+        options.delValue("rolling_ksp_type")
+        options.delValue("rolling_snes_max_it")
+    assert sim.solver.fallbacks == 0
+    lines = [w for w in sim.warnings if w.startswith("PETSc option")]
+    assert len(lines) == 1 and lines[0].startswith("PETSc option -rolling_ksp_type had no effect")

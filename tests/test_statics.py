@@ -1,6 +1,10 @@
 """Static equilibrium after the settle phase, and the Winkler contact width."""
 
+import math
+
+import numpy as np
 import pytest
+from mpi4py import MPI
 
 from conftest import annulus_mass, simulation
 from fenics_rolling.scene import MODEL_KINDS
@@ -53,3 +57,35 @@ def test_stiff_wheel_contact_half_width_matches_rigid_winkler():
     # the centre sinks by the rigid-cylinder indentation delta = a^2 / (2 R) (measured 1e-4; 0.5 %)
     delta = sim.scene.reference_centre[1] - row["z2"]
     assert delta == pytest.approx(a * a / (2.0 * R), rel=5e-3)
+
+
+@pytest.mark.parametrize("counted_per", ["support", "reference"])
+def test_winkler_springs_are_counted_per_length_of_support(counted_per):
+    """A wheel pressed rigidly down by delta and stretched horizontally by (1 + e): Winkler's
+    springs stand on the support, so F_N = k times the area of the penetrating segment of the
+    deformed tread, (1 + e) A_seg(delta) with A_seg = R^2 acos(1 - delta/R) - (R - delta)
+    sqrt(2 R delta - delta^2). Counted per reference tread length instead ("reference") the
+    stretch is missed: F_N = k times the arc integral of g, about A_seg / (1 + e) times the
+    stretch less. Tolerance 1 % (the P2 circle and the kink of max(g, 0) inside the facets at
+    contact quadrature degree 6; measured 6e-5, and 0.912 of it per reference length); e = 0.1
+    tells the two apart by 9 %."""
+    from fenics_rolling.models import create_problem
+    from fenics_rolling.scene import load_scene
+
+    scene = load_scene(None, ["mesh.size=0.02", "mesh.tread_size=0.005", "output.probes=[]",
+                              f"bedding.counted_per={counted_per}"])
+    p = create_problem(scene, MPI.COMM_WORLD)
+    R, k, delta, e = scene.wheel.outer_radius, scene.bedding.modulus, 0.004, 0.1
+    X = p.V.tabulate_dof_coordinates()[:, :2]
+    u = np.column_stack((e * (X[:, 0] - scene.reference_centre[0]),
+                         np.full(len(X), -delta)))
+    for f in (p.u_n, p.u_force):
+        f.x.array[:] = u.ravel()
+    segment = R**2 * math.acos(1.0 - delta / R) - (R - delta) * math.sqrt(2 * R * delta
+                                                                          - delta**2)
+    expected = k * (1.0 + e) * segment
+    F_N = p.scalar("normal_force")
+    if counted_per == "support":
+        assert F_N == pytest.approx(expected, rel=1e-2)
+    else:
+        assert F_N < expected / (1.0 + 0.8 * e)

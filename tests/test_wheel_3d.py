@@ -220,10 +220,47 @@ def test_rigid_body_quantities_of_a_rigid_3d_motion():
     assert np.allclose(body.velocity, velocity, rtol=0, atol=1e-9)
     assert body.angle_wrapped == pytest.approx(alpha, abs=1e-9)
     assert body.omega_z == pytest.approx(omega, rel=1e-9)
-    # omega_x = L_x / I_xx leaves out the products of inertia, which the unstructured mesh has
-    # at ~1e-9 of I_zz (measured omega_x = 3e-9 omega)
-    assert abs(body.omega_x) < 1e-6 * omega and abs(body.omega_y) < 1e-6 * omega
+    assert abs(body.omega_x) < 1e-9 * omega and abs(body.omega_y) < 1e-9 * omega
     assert abs(body.camber) < 1e-9 and abs(body.yaw) < 1e-9
     tilt = 0.02
     assert move(rotation_matrix(0, tilt)).camber == pytest.approx(-tilt, abs=1e-9)
     assert move(rotation_matrix(1, tilt)).yaw == pytest.approx(tilt, abs=1e-9)
+    # a yawed tyre spinning about its turned axle, and turning about y as well: the rates are
+    # I^-1 L with the current inertia tensor (L_x / I_xx read the spin's L_x as a rate about x,
+    # 1.8 times the yaw rate on the default tyre)
+    yaw = 0.3
+    D = rotation_matrix(1, yaw)
+    rates = np.array([0.0, 0.4, 0.0]) + omega * D[:, 2]           # spin about the turned axle
+    x = (X - Xc) @ D.T + Xc + shift
+    p.u_n.x.array[:] = (x - X).ravel()
+    p.v_n.x.array[:] = (velocity + np.cross(rates, x - (Xc + shift))).ravel()
+    body = p.rigid_body()
+    assert np.allclose((body.omega_x, body.omega_y, body.omega_z), rates, rtol=0, atol=1e-9)
+    assert body.yaw == pytest.approx(yaw, abs=1e-9)
+
+
+def test_consistent_acceleration_keeps_the_constrained_sides():
+    """With u_z = 0 on the sides (model.sides = "plane-strain") the consistent acceleration
+    (after a push, at the drive's start) is 0 along z there, exactly, also where the forces
+    have z components nearby: the mass matrix's constrained rows and columns are the
+    identity's. The state is a shear u_y = e y^2 z, whose stress sigma_yz = mu e y^2 pulls
+    along z inside the tyre (without the constraint in M, a_z at the sides was of the same size
+    as inside)."""
+    sim = simulation(*COARSE_3D, "model.sides=plane-strain", "loads.gravity=0.0",
+                     "loads.axle_load=0.0", "wheel.initial_gap=0.5")
+    p = sim.problem
+    X = p.V.tabulate_dof_coordinates()
+    u = np.zeros_like(X)
+    u[:, 1] = 1e-3 * (X[:, 1] - 0.8) ** 2 * X[:, 2]
+    p.u_n.x.array[:] = u.ravel()
+    p.v_n.x.array[:] = 0.0
+    sim.consistent_acceleration()
+    a_z = p.a_n.x.array.reshape(-1, 3)[:, 2]
+    owned = p.V.dofmap.index_map.size_local
+    sides = p.constrained // 3
+    inside = np.setdiff1d(np.arange(owned), sides)
+    assert MPI.COMM_WORLD.allreduce(len(sides)) > 0
+    assert MPI.COMM_WORLD.allreduce(float(np.max(np.abs(a_z[sides]), initial=0.0)),
+                                    op=MPI.MAX) == 0.0
+    assert MPI.COMM_WORLD.allreduce(float(np.max(np.abs(a_z[inside]), initial=0.0)),
+                                    op=MPI.MAX) > 1e-3

@@ -97,6 +97,7 @@ class LinearModel:
         self._force = self.K.createVecRight()
         self._work = self.K.createVecRight()
         self._moment_arm = self.K.createVecRight()
+        self._work2 = self.K.createVecRight()
 
     def bulk_force(self, d: np.ndarray, v: np.ndarray, out: PETSc.Vec) -> None:
         """Elastic plus Kelvin–Voigt force at (d, v) (owned rows) into ``out``."""
@@ -136,15 +137,19 @@ class LinearModel:
         return self._force.dot(self._state)
 
     def scalar(self, name: str):
-        """The strain energy 1/2 u~^T K u~ and the viscous power tau u~'^T K u~' at the stored
-        state; None for the problem's other diagnostics."""
-        if name not in ("strain_energy", "viscous_power"):
-            return None
+        """The strain energy 1/2 u~^T K u~ at the stored state and the Kelvin–Voigt work of the
+        last step, f_visc(u_force, v_force) . du; None for the problem's other diagnostics."""
         p = self.problem
-        u_el, u_rate, _ = self.frame.state(owned_rows(p.u_n, p.gdim), owned_rows(p.v_n, p.gdim))
         if name == "strain_energy":
+            u_el, _, _ = self.frame.state(owned_rows(p.u_n, p.gdim), owned_rows(p.v_n, p.gdim))
             return 0.5 * self.energy_form(u_el)
-        return float(p.params.retardation_time.value) * self.energy_form(u_rate)
+        if name != "viscous_work":
+            return None
+        d, v = owned_rows(p.u_force, p.gdim), owned_rows(p.v_force, p.gdim)
+        self.bulk_force(d, v, self._force)
+        self.bulk_force(d, np.zeros_like(v), self._work2)
+        self._force.axpy(-1.0, self._work2)             # the viscous part, linear in u~'
+        return self._force.dot(compat.petsc_vector(p.du))
 
     def turned_energy(self, alpha: float) -> float:
         """Strain energy of the stored state turned rigidly by alpha about its mass centre.

@@ -3,11 +3,13 @@
 The support S is a plane Winkler bedding at height ``level``: elastic vertically, rigid
 tangentially. A tread point at height y penetrates by g = max(level - y, 0) and is pushed up by the
 normal pressure p_n = k g; the bedding modulus k is the contact penalty, so the complementarity
-(2) holds in the limit k -> inf, and for finite k it is the physical model. The springs are
-counted per unit reference length of tread (one spring per material point), which makes the
-bedding conservative with energy k g^2 / 2; per unit length of support the pressure differs by the
-tread stretch times cos(angle), 1 + O(strain) + O((a/R)^2), inside the discretisation error of a
-patch resolved by a few elements.
+(2) holds in the limit k -> inf, and for finite k it is the physical model. Winkler's springs
+stand on the support: k g is the pressure per unit length (in 3D area) of support, and a tread
+element of reference length dS covers the support length |n_y| ds = |(J F^-T N)_y| dS (Nanson's
+formula; ``support_measure``), so the force on it is k g |(J F^-T N)_y| dS (``bedding.counted_per
+= "support"``, the default). Counted per unit reference length of tread instead (one spring per
+material point, ``"reference"``) the pressure lacks the tread's stretch times cos(angle),
+1 + O(strain) + O((a/R)^2): 1-2 % in the soft default patch.
 
 Because the support is rigid tangentially, the slip velocity of a tread point is its own
 velocity in the support plane: s = v_x in 2D, s = (v_x, v_z) in 3D (the support point y has
@@ -43,6 +45,13 @@ def _numeric(x) -> bool:
 def penetration(y, level):
     """g = max(level - y, 0) (m): how far a tread point at height y is below the support line."""
     return ufl.max_value(level - y, 0.0)
+
+
+def support_measure(F, N):
+    """|(J F^-T N)_y|: the support length (3D: area) that a reference tread element of unit
+    length (area) with outward normal N covers in the deformed configuration."""
+    cofactor = ufl.det(F) * ufl.inv(F).T
+    return abs(ufl.dot(cofactor * N, ufl.unit_vector(1, len(N))))
 
 
 def bedding_pressure(y, level, modulus):

@@ -135,11 +135,21 @@ def slip_velocity(v):
     return v[0] if len(v) == 2 else ufl.as_vector((v[0], v[2]))
 
 
-def contact_traction(X, u, v, level, modulus, coefficient, regularisation_velocity, law):
+def support_factor(u, N, counted_per: str):
+    """Support length per reference tread length: ``contact.support_measure`` of the state u
+    ("support", Winkler's springs on the support), or 1 ("reference": one per material point)."""
+    if counted_per == "reference":
+        return 1.0
+    return contact.support_measure(kinematics.deformation_gradient(u), N)
+
+
+def contact_traction(X, u, v, level, modulus, coefficient, regularisation_velocity, law,
+                     factor=1.0):
     """Traction of the bedding on the tread per reference area (N/m^2 of reference tread):
-    (p_t, p_n) in 2D, (p_tx, p_n, p_tz) in 3D."""
+    (p_t, p_n) in 2D, (p_tx, p_n, p_tz) in 3D; ``factor``: the support length per reference
+    length (``support_factor``), by which the pressure k g per support length is counted."""
     y = X[1] + u[1]
-    p_n = contact.bedding_pressure(y, level, modulus)
+    p_n = factor * contact.bedding_pressure(y, level, modulus)
     s = slip_velocity(v)
     if len(v) == 2:
         p_t = 0.0 * p_n if law == "none" else contact.arctan_friction(

@@ -279,7 +279,7 @@ def figure_lateral(run: Run):
 
 # -- the energy audit -----------------------------------------------------------------------------
 ENERGY_TERMS = ("kinetic_energy", "strain_energy", "bedding_energy", "gravity_energy",
-                "external_work", "viscous_dissipation", "friction_dissipation",
+                "external_work", "bedding_work", "viscous_dissipation", "friction_dissipation",
                 "settle_dissipation", "energy_residual")
 
 

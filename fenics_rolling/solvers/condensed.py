@@ -52,6 +52,10 @@ class CondensedNewton:
     """
 
     CACHE = 4
+    #: The PETSc options (after the prefix ``rolling_``) this solver reads: SNES's tolerances,
+    #: iteration limit and monitor, which mean the same here, and its own.
+    OWN_OPTIONS = ("bulk_factor", "anderson_depth")
+    OPTIONS = ("snes_max_it", "snes_rtol", "snes_atol", "snes_monitor") + OWN_OPTIONS
     #: A factor is reused while its tangent coefficients are this close (relative) to the
     #: step's: the end of a phase cuts dt by round-off, and the settle damping ("auto") drifts
     #: from step to step. The mismatch adds about as much to the contraction per iteration.
@@ -89,6 +93,10 @@ class CondensedNewton:
         rstart = tangent.K.getOwnershipRange()[0]
         self._constrained = (rstart + problem.constrained).astype(PETSc.IntType)
         options = PETSc.Options()
+        # the SNES options that mean the same here (PETSc's names, the solver's prefix)
+        self.max_iterations = options.getInt("rolling_snes_max_it", self.max_iterations)
+        self.rtol = options.getReal("rolling_snes_rtol", self.rtol)
+        self.atol = options.getReal("rolling_snes_atol", self.atol)
         # a sequential copy of a 3D wheel's matrix on every rank would not scale
         self.backend = options.getString("rolling_bulk_factor",
                                          "redundant" if self.gdim == 2 else "mumps")
@@ -111,6 +119,19 @@ class CondensedNewton:
             if (math.isclose(entry["a_mass"], a_mass, rel_tol=self.TANGENT_TOLERANCE)
                     and math.isclose(entry["a_stiff"], a_stiff, rel_tol=self.TANGENT_TOLERANCE)):
                 return entry
+        return self._new_factor(a_mass, a_stiff)
+
+    def cached_coefficients(self) -> list[tuple[float, float]]:
+        """The (a_M, a_K) of the cached factors, newest first (for a checkpoint)."""
+        return [(entry["a_mass"], entry["a_stiff"]) for entry in self._factors]
+
+    def warm(self, coefficients) -> None:
+        """Factorise the tangents of ``cached_coefficients`` (a resumed run: the cache the
+        uninterrupted run had, so that it reuses the same factors)."""
+        for a_mass, a_stiff in reversed(coefficients):
+            self._new_factor(a_mass, a_stiff)
+
+    def _new_factor(self, a_mass: float, a_stiff: float) -> dict:
         clock = profiling.timer("factorisation")
         p = self.problem
         A = self.tangent.K.duplicate(copy=True)

@@ -23,9 +23,17 @@ class ConsistentAcceleration:
         self._ksp = None
 
     def _solver(self) -> PETSc.KSP:
+        """LU of the mass matrix; with constrained dofs (u_z = 0 on the sides) their rows and
+        columns are the identity's, so that their acceleration is 0 (the residual is 0 there)."""
         if self._ksp is None:
+            M = self.problem.mass_matrix
+            constrained = self.problem.constrained
+            if len(constrained):
+                M = M.duplicate(copy=True)
+                rows = (M.getOwnershipRange()[0] + constrained).astype(PETSc.IntType)
+                M.zeroRowsColumns(rows, 1.0)
             ksp = PETSc.KSP().create(self.problem.comm)
-            ksp.setOperators(self.problem.mass_matrix)
+            ksp.setOperators(M)
             ksp.setType("preonly")
             ksp.getPC().setType("lu")
             ksp.getPC().setFactorSolverType("mumps")

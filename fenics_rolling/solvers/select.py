@@ -13,11 +13,13 @@ a mesh, and ``create_solver`` builds what they name:
 
 from __future__ import annotations
 
+from petsc4py import PETSc
+
 from fenics_rolling.models.frames import CorotationalFrame
 from fenics_rolling.models.linear import StoredTangent
 from fenics_rolling.solvers.condensed import CondensedNewton
 from fenics_rolling.solvers.fallback import FallbackSolver
-from fenics_rolling.solvers.snes import NewtonSolver
+from fenics_rolling.solvers.snes import PREFIX, NewtonSolver, written_defaults
 
 #: "auto" (solver.snes_type, solver.linear_solver) switches a 3D mesh from the condensed solver
 #: to Newton (newtonls) with GMRES + GAMG at this many dofs. Per step of the 3D tyre's impact
@@ -70,3 +72,29 @@ def create_solver(problem):
     condensed = CondensedNewton(problem, tangent, atol=atol, max_iterations=iterations)
     backup = "newtonls" if linear_solver(sc, problem.num_dofs) != "lu" else "newtontr"
     return FallbackSolver(problem, condensed, lambda: newton_solver(problem, backup, atol))
+
+
+def unused_options(solver) -> list[str]:
+    """One line for each ``-rolling_*`` PETSc option the user gave that had no effect on this
+    run's solver, as PETSc's own -options_left would say: the condensed solver reads only
+    ``CondensedNewton.OPTIONS``; PETSc's Newton reads the SNES, KSP and PC options (in a
+    condensed run only if its fallback Newton was needed), not the condensed solver's own."""
+    condensed = solver if isinstance(solver, CondensedNewton) else getattr(solver, "primary",
+                                                                              None)
+    newton = solver if isinstance(solver, NewtonSolver) else getattr(solver, "backup", None)
+    reads = set(CondensedNewton.OPTIONS) if condensed is not None else set()
+    ours = written_defaults()
+    lines = []
+    for name in sorted(PETSc.Options().getAll()):
+        key = name[len(PREFIX):]
+        if (not name.startswith(PREFIX) or name in ours or key in reads
+                or (newton is not None and key not in CondensedNewton.OWN_OPTIONS)):
+            continue
+        if condensed is not None:
+            what = ("the condensed solver reads only "
+                    + ", ".join(f"-{PREFIX}{k}" for k in CondensedNewton.OPTIONS)
+                    + "; exact Newton reads the others on the steps it solves, none in this run")
+        else:
+            what = f"it is the condensed solver's, and this run's solver is PETSc's {solver.type}"
+        lines.append(f"PETSc option -{name} had no effect: {what}")
+    return lines

@@ -71,6 +71,13 @@ NEEDS_NEAR_NULLSPACE = ("gamg",)
 _written: dict[str, str] = {}
 
 
+def written_defaults() -> set[str]:
+    """The options (full names) that hold this module's defaults, not the user's values."""
+    opts = PETSc.Options()
+    return {name for name, value in _written.items()
+            if opts.hasName(name) and opts.getString(name) == value}
+
+
 def _write_defaults(opts: PETSc.Options, defaults: dict) -> None:
     """Write ``defaults`` under ``PREFIX`` where the user has not set the option."""
     for key, value in defaults.items():

@@ -1,0 +1,190 @@
+"""Checkpoint and restart: the full state of a run, so that it continues where it stopped.
+
+``Checkpointer`` writes ``checkpoint.npz`` into the run folder every ``output.checkpoint_every``
+steps and whenever the run stops (completed, diverged, interrupted), atomically (a temporary
+file renamed), so a hard kill leaves the previous one readable. It holds:
+
+- the fields u_n, v_n, a_n (the integrator's whole history: generalised-alpha and Newmark need no
+  more) and the last step's force-level state (u_force, v_force, du), by global dof number;
+- the time loop's state: t, the step size and its growth counter, the phase and the settle's end,
+  the settle damping, the statistics, the step limit's record, the validity angle of the linear
+  kind, the time-series rows so far, the energy audit's sums and the unwrapped angle;
+- the condensed solver's cache of factorised tangents (their coefficients, in cache order), so
+  that the resumed run factorises what the uninterrupted one would have reused;
+- how many lines each CSV file held, and the scene, the dofs and the process count it belongs to.
+
+``restore`` puts it back into a new ``Simulation`` of the same scene and mesh. A checkpoint of
+another scene (a key other than ``RESUMABLE``), another mesh or another number of processes is
+refused with one line (``CheckpointError``). The dof numbering is the mesh partition's, which the
+same mesh on the same number of processes reproduces.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+
+import numpy as np
+
+from fenics_rolling.scene import scene_to_dict
+
+FILE = "checkpoint.npz"
+#: The scene keys a resumed run may change: how long it runs, its steps and solver, its output.
+RESUMABLE = ("time.drive_time", "time.dt", "time.dt_min", "output.every", "output.fields",
+             "output.checkpoint_every", "solver.max_iterations", "solver.max_retries",
+             "solver.force_tolerance", "solver.snes_type", "solver.linear_solver")
+FIELDS = ("u_n", "v_n", "a_n", "u_force", "v_force", "du")
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that does not belong to the run: one line, exit status 2."""
+
+
+def _fingerprint(scene) -> dict:
+    """The scene's keys that the state depends on (all but ``RESUMABLE``)."""
+    data = scene_to_dict(scene)
+    return {f"{section}.{key}": value for section, table in data.items()
+            for key, value in table.items() if f"{section}.{key}" not in RESUMABLE}
+
+
+def _global_dofs(problem) -> np.ndarray:
+    """Global numbers of this rank's local dofs (owned and ghosts), blocked by component."""
+    index_map, bs = problem.V.dofmap.index_map, problem.V.dofmap.index_map_bs
+    nodes = index_map.local_to_global(np.arange(index_map.size_local + index_map.num_ghosts,
+                                                dtype=np.int32))
+    return (bs * nodes[:, None] + np.arange(bs)).ravel()
+
+
+class Checkpointer:
+    """Writes the checkpoints of one run into ``folder`` (rank 0 writes, all ranks gather)."""
+
+    def __init__(self, folder, comm, every: int):
+        self.folder, self.comm, self.every = pathlib.Path(folder), comm, every
+        self.written = 0
+
+    def step(self, sim) -> None:
+        """After an accepted step: write if ``every`` steps have passed."""
+        if self.every > 0 and sim.stats["steps"] % self.every == 0:
+            self.write(sim)
+
+    def write(self, sim) -> None:
+        """Write the state of ``sim`` (collective)."""
+        p = sim.problem
+        glob = _global_dofs(p)
+        owned = p.V.dofmap.index_map.size_local * p.V.dofmap.index_map_bs
+        parts = self.comm.gather((glob[:owned], [getattr(p, name).x.array[:owned]
+                                                 for name in FIELDS]), root=0)
+        state = sim_state(sim)
+        if self.comm.rank == 0:
+            n = p.num_dofs
+            arrays = {name: np.zeros(n) for name in FIELDS}
+            for where, values in parts:
+                for name, value in zip(FIELDS, values):
+                    arrays[name][where] = value
+            tmp = self.folder / (FILE + ".tmp.npz")
+            np.savez(tmp, state=np.array(json.dumps(state)), **arrays)
+            tmp.replace(self.folder / FILE)
+        self.written += 1
+
+
+def sim_state(sim) -> dict:
+    """The time loop's state of ``sim`` as plain JSON data (see the module docstring)."""
+    series, audit, solver = sim.series, sim.series.audit, sim.solver
+    condensed = getattr(solver, "primary", solver)
+    return {
+        "scene": _fingerprint(sim.scene), "dofs": sim.problem.num_dofs,
+        "processes": sim.comm.size,
+        "t": sim.t, "dt": sim.dt, "easy": sim._easy, "phase": sim.phase,
+        "settle_end": sim.settle_end, "settle_imbalance": sim.settle_imbalance,
+        "message": sim.message, "stats": dict(sim.stats), "rows": sim.rows,
+        "settle_damping": sim.damping.value,
+        "integrator_settle_damping": float(sim.problem.integrator.settle_damping.value),
+        "audit": {k: getattr(audit, k) for k in ("energy0", "external_work", "viscous",
+                                                   "friction", "settle", "bedding", "ramp",
+                                                   "gravity_potential")},
+        "alpha": [series.alpha_unwrapped, series._alpha_wrapped],
+        "validity": {"angle": sim.validity.angle, "angles": sim.validity.angles,
+                     "stiffness": sim.validity.spurious_stiffness,
+                     "warnings": sim.validity.warnings},
+        "step_limit": {"limited_steps": sim.step_limit.limited_steps,
+                       "smallest": sim.step_limit.smallest, "warning": sim.step_limit.warning},
+        "factors": condensed.cached_coefficients() if hasattr(condensed, "cached_coefficients")
+        else [],
+        "factorisations": getattr(solver, "factorisations", 0),
+        "fallbacks": getattr(solver, "fallbacks", 0),
+        "lines": sim.recorder.lines(),
+        "recorder": sim.recorder.state(),
+        "resumes": getattr(sim, "resumes", []),
+    }
+
+
+def load(folder) -> tuple[dict, dict]:
+    """(state, fields) of the checkpoint in ``folder``; ``CheckpointError`` if there is none."""
+    path = pathlib.Path(folder) / FILE
+    try:
+        with np.load(path) as data:
+            state = json.loads(str(data["state"]))
+            fields = {name: data[name] for name in FIELDS}
+    except FileNotFoundError:
+        raise CheckpointError(f"--resume {folder}: no {FILE} there (the run wrote none: it "
+                              "stopped before its first step, or is not a run folder)") from None
+    except (OSError, ValueError, KeyError) as err:
+        raise CheckpointError(f"--resume {folder}: cannot read {path}: {err}") from None
+    return state, fields
+
+
+def check_scene(state: dict, scene, folder) -> None:
+    """Refuse a checkpoint of another scene (one line)."""
+    mine = _fingerprint(scene)
+    for key, value in state["scene"].items():
+        if mine.get(key) != value:
+            raise CheckpointError(
+                f"--resume {folder}: the checkpoint was made with {key} = {value!r}, this run "
+                f"has {mine.get(key)!r}; a resumed run may change only "
+                f"{', '.join(RESUMABLE)}")
+
+
+def check(state: dict, scene, dofs: int, processes: int, folder) -> None:
+    """Refuse a checkpoint of another scene, mesh or process count (one line)."""
+    check_scene(state, scene, folder)
+    if state["dofs"] != dofs:
+        raise CheckpointError(f"--resume {folder}: the checkpoint's mesh has {state['dofs']} "
+                              f"dofs, this one {dofs}")
+    if state["processes"] != processes:
+        raise CheckpointError(f"--resume {folder}: the checkpoint was written by "
+                              f"{state['processes']} process(es); resume it on as many "
+                              f"(mpirun -n {state['processes']}), this run has {processes}")
+
+
+def restore(sim, state: dict, fields: dict) -> None:
+    """Put a checkpoint's state into a new ``Simulation`` of the same scene and mesh."""
+    p = sim.problem
+    glob = _global_dofs(p)
+    for name in FIELDS:
+        getattr(p, name).x.array[:] = fields[name][glob]
+    sim.t, sim.dt, sim._easy, sim.phase = state["t"], state["dt"], state["easy"], state["phase"]
+    sim.settle_end, sim.settle_imbalance = state["settle_end"], state["settle_imbalance"]
+    sim.message = state["message"]
+    sim.stats.update(state["stats"])
+    sim.rows[:] = state["rows"]
+    sim.damping.value = state["settle_damping"]
+    p.integrator.settle_damping.value = state["integrator_settle_damping"]
+    audit = sim.series.audit
+    for key, value in state["audit"].items():
+        setattr(audit, key, value)
+    sim.series.alpha_unwrapped, sim.series._alpha_wrapped = state["alpha"]
+    v = state["validity"]
+    sim.validity.angle, sim.validity.angles = v["angle"], v["angles"]
+    sim.validity.spurious_stiffness, sim.validity.warnings = v["stiffness"], v["warnings"]
+    s = state["step_limit"]
+    sim.step_limit.limited_steps, sim.step_limit.smallest = s["limited_steps"], s["smallest"]
+    sim.step_limit.warning = s["warning"]
+    condensed = getattr(sim.solver, "primary", sim.solver)
+    if hasattr(condensed, "warm"):
+        condensed.warm(state["factors"])
+    if hasattr(sim.solver, "fallbacks"):
+        sim.solver.fallbacks = state["fallbacks"]
+    if hasattr(condensed, "factorisations"):
+        condensed.factorisations = state["factorisations"]
+    sim.recorder.restore(state["recorder"])
+    sim.resumes = state["resumes"] + [{"t": sim.t, "step": sim.stats["steps"]}]

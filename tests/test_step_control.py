@@ -1,0 +1,79 @@
+"""Results that do not depend on the method: the reported forces are those the steps applied
+(their impulse is the change of momentum), and the step follows the rotation."""
+
+import numpy as np
+import pytest
+
+from conftest import simulation
+
+#: A wheel driven far above kappa F_N R (the issue's fast-spinning case, shortened): the moment
+#: spins it up at ~350 rad/s^2 to ~70 rad/s in 0.2 s, where its tread, at 2 ms a step, would
+#: travel 4 cm a step, twice the coarse mesh's tread element.
+FAST = ["material.young_modulus=60e6", "friction.coefficient=0.45", "loads.moment=5000",
+        "loads.axle_force=0", "time.settle_time=0.1", "loads.ramp_time=0.03",
+        "time.drive_time=0.2"]
+#: The default scene's drive, shortened: slow rolling with stick and slip.
+SLOW = ["time.settle_time=0.1", "loads.ramp_time=0.03", "time.drive_time=0.2"]
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """The fast and the slow wheel, run once for the tests of this module."""
+    out = {}
+    for name, scene in (("fast", FAST), ("slow", SLOW)):
+        sim = simulation(*scene)
+        sim.run()
+        out[name] = sim
+    return out
+
+
+def _impulse_error(sim):
+    """(vertical, horizontal) difference of the impulse of the reported forces over the drive
+    after the load ramp, sum of (F_N - W) dt and (F_T + F_Z) dt, to the change of momentum
+    m dv of the rigid body, relative to W T."""
+    ramp = sim.scene.loads.ramp_time
+    rows = [r for r in sim.rows if r["phase"] == "drive"]
+    start = next(i for i, r in enumerate(rows) if r["t"] >= sim.settle_end + ramp)
+    rows = rows[start - 1:]
+    dt = np.array([r["dt"] for r in rows[1:]])
+    F_N = np.array([r["normal_force"] for r in rows[1:]])
+    F_T = np.array([r["tangential_force"] for r in rows[1:]])
+    m = sim.problem.wheel_mass + sim.scene.loads.axle_mass
+    W, T = sim.weight, float(np.sum(dt))
+    vertical = np.sum((F_N - W) * dt) - m * (rows[-1]["v2"] - rows[0]["v2"])
+    horizontal = np.sum((F_T + sim.scene.loads.axle_force) * dt) \
+        - m * (rows[-1]["v1"] - rows[0]["v1"])
+    return vertical / (W * T), horizontal / (W * T)
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("case", ["fast", "slow"])
+def test_reported_forces_integrate_to_the_change_of_momentum(runs, case):
+    """The discrete momentum balance of generalised-alpha: M a_{n+1-alpha_m} equals the forces
+    at n+1-alpha_f, and sum dt a_{n+1-alpha_m} = dv up to the boundary term
+    (1/2 - alpha_f) dt (a_N - a_0). So the impulse of the reported F_N, F_T (evaluated at that
+    level) is m dv to the solver tolerance (1e-6 of the force scale a step) and that term,
+    which does not telescope where dt changes (the fast wheel's steps halve as it spins up).
+    Tolerance 1e-3 W T (the issue asked for 2 %; measured 1.5e-4 / 7e-5 fast, 3e-5 / 5e-5
+    slow). Evaluated at the end of the step instead, the default scene's horizontal impulse
+    missed by 8e-3 W T, and a tyre spinning up to 330 rad/s at 2 ms steps by 6 W T."""
+    vertical, horizontal = _impulse_error(runs[case])
+    assert abs(vertical) < 1e-3
+    assert abs(horizontal) < 1e-3
+
+
+def test_the_step_follows_the_rotation(runs):
+    """A tread point travels at most one tread element a step (|omega| R dt <= tread_size, with
+    10 % for omega's growth within the step, which the limit takes at the step's start); the
+    run says where it cut time.dt; the slow wheel is never cut."""
+    fast = runs["fast"]
+    sc = fast.scene
+    drive = [r for r in fast.rows if r["phase"] == "drive" and r["dt"] > 0]
+    travel = np.array([abs(r["omega"]) * sc.wheel.outer_radius * r["dt"] for r in drive])
+    assert np.max([abs(r["omega"]) for r in drive]) > 50.0
+    assert np.max(travel) <= 1.1 * sc.mesh.tread_size
+    control = fast.step_limit.summary()
+    assert control["limited_steps"] > 0 and control["smallest_dt"] <= sc.time.dt / 4
+    assert any("is too long for the rotation" in w for w in fast.warnings)
+    slow = runs["slow"]
+    assert slow.step_limit.summary()["limited_steps"] == 0 and slow.warnings == []
