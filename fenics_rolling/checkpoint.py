@@ -11,12 +11,14 @@ file renamed), so a hard kill leaves the previous one readable. It holds:
   kind, the time-series rows so far, the energy audit's sums and the unwrapped angle;
 - the condensed solver's cache of factorised tangents (their coefficients, in cache order), so
   that the resumed run factorises what the uninterrupted one would have reused;
-- how many lines each CSV file held, and the scene, the dofs and the process count it belongs to.
+- how many lines each CSV file held, and the scene and the dofs it belongs to.
 
-``restore`` puts it back into a new ``Simulation`` of the same scene and mesh. A checkpoint of
-another scene (a key other than ``RESUMABLE``), another mesh or another number of processes is
-refused with one line (``CheckpointError``). The dof numbering is the mesh partition's, which the
-same mesh on the same number of processes reproduces.
+The fields are stored node by node with the nodes' coordinates, and ``restore`` finds each local
+node of the new run's mesh by its coordinates (a k-d tree, to 1e-9 of the wheel's radius): the
+dof numbering of a distributed mesh depends on its partition, the coordinates do not, so a
+checkpoint resumes on any number of processes. ``restore`` puts it into a new ``Simulation`` of
+the same scene and mesh; a checkpoint of another scene (a key other than ``RESUMABLE``) or
+another mesh is refused with one line (``CheckpointError``).
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ import json
 import pathlib
 
 import numpy as np
+from mpi4py import MPI
+from scipy.spatial import cKDTree
 
 from fenics_rolling.scene import scene_to_dict
 
@@ -47,12 +51,9 @@ def _fingerprint(scene) -> dict:
             for key, value in table.items() if f"{section}.{key}" not in RESUMABLE}
 
 
-def _global_dofs(problem) -> np.ndarray:
-    """Global numbers of this rank's local dofs (owned and ghosts), blocked by component."""
-    index_map, bs = problem.V.dofmap.index_map, problem.V.dofmap.index_map_bs
-    nodes = index_map.local_to_global(np.arange(index_map.size_local + index_map.num_ghosts,
-                                                dtype=np.int32))
-    return (bs * nodes[:, None] + np.arange(bs)).ravel()
+def _nodes(problem) -> np.ndarray:
+    """Coordinates (n, gdim) of this rank's local nodes, owned first, then the ghosts."""
+    return problem.V.tabulate_dof_coordinates()[:, :problem.gdim]
 
 
 class Checkpointer:
@@ -70,17 +71,15 @@ class Checkpointer:
     def write(self, sim) -> None:
         """Write the state of ``sim`` (collective)."""
         p = sim.problem
-        glob = _global_dofs(p)
-        owned = p.V.dofmap.index_map.size_local * p.V.dofmap.index_map_bs
-        parts = self.comm.gather((glob[:owned], [getattr(p, name).x.array[:owned]
-                                                 for name in FIELDS]), root=0)
+        owned = p.V.dofmap.index_map.size_local
+        bs = p.V.dofmap.index_map_bs
+        parts = self.comm.gather((_nodes(p)[:owned], [getattr(p, name).x.array[:owned * bs]
+                                                      for name in FIELDS]), root=0)
         state = sim_state(sim)
         if self.comm.rank == 0:
-            n = p.num_dofs
-            arrays = {name: np.zeros(n) for name in FIELDS}
-            for where, values in parts:
-                for name, value in zip(FIELDS, values):
-                    arrays[name][where] = value
+            arrays = {"nodes": np.concatenate([where for where, _ in parts])}
+            for i, name in enumerate(FIELDS):
+                arrays[name] = np.concatenate([values[i] for _, values in parts])
             tmp = self.folder / (FILE + ".tmp.npz")
             np.savez(tmp, state=np.array(json.dumps(state)), **arrays)
             tmp.replace(self.folder / FILE)
@@ -93,7 +92,7 @@ def sim_state(sim) -> dict:
     condensed = getattr(solver, "primary", solver)
     return {
         "scene": _fingerprint(sim.scene), "dofs": sim.problem.num_dofs,
-        "processes": sim.comm.size,
+        "processes": sim.comm.size,   # for the record: it resumes on any number
         "t": sim.t, "dt": sim.dt, "easy": sim._easy, "phase": sim.phase,
         "settle_end": sim.settle_end, "settle_imbalance": sim.settle_imbalance,
         "message": sim.message, "stats": dict(sim.stats), "rows": sim.rows,
@@ -124,7 +123,7 @@ def load(folder) -> tuple[dict, dict]:
     try:
         with np.load(path) as data:
             state = json.loads(str(data["state"]))
-            fields = {name: data[name] for name in FIELDS}
+            fields = {name: data[name] for name in FIELDS + ("nodes",)}
     except FileNotFoundError:
         raise CheckpointError(f"--resume {folder}: no {FILE} there (the run wrote none: it "
                               "stopped before its first step, or is not a run folder)") from None
@@ -144,24 +143,24 @@ def check_scene(state: dict, scene, folder) -> None:
                 f"{', '.join(RESUMABLE)}")
 
 
-def check(state: dict, scene, dofs: int, processes: int, folder) -> None:
-    """Refuse a checkpoint of another scene, mesh or process count (one line)."""
+def check(state: dict, scene, dofs: int, folder) -> None:
+    """Refuse a checkpoint of another scene or mesh (one line)."""
     check_scene(state, scene, folder)
     if state["dofs"] != dofs:
         raise CheckpointError(f"--resume {folder}: the checkpoint's mesh has {state['dofs']} "
                               f"dofs, this one {dofs}")
-    if state["processes"] != processes:
-        raise CheckpointError(f"--resume {folder}: the checkpoint was written by "
-                              f"{state['processes']} process(es); resume it on as many "
-                              f"(mpirun -n {state['processes']}), this run has {processes}")
 
 
 def restore(sim, state: dict, fields: dict) -> None:
     """Put a checkpoint's state into a new ``Simulation`` of the same scene and mesh."""
     p = sim.problem
-    glob = _global_dofs(p)
+    nodes, bs = _nodes(p), p.V.dofmap.index_map_bs
+    distance, where = cKDTree(fields["nodes"]).query(nodes)
+    tolerance = 1e-9 * sim.scene.wheel.outer_radius
+    if p.comm.allreduce(float(np.max(distance, initial=0.0)), op=MPI.MAX) > tolerance:
+        raise CheckpointError("the checkpoint's mesh nodes are not this mesh's")
     for name in FIELDS:
-        getattr(p, name).x.array[:] = fields[name][glob]
+        getattr(p, name).x.array[:] = fields[name].reshape(-1, bs)[where].ravel()
     sim.t, sim.dt, sim._easy, sim.phase = state["t"], state["dt"], state["easy"], state["phase"]
     sim.settle_end, sim.settle_imbalance = state["settle_end"], state["settle_imbalance"]
     sim.message = state["message"]

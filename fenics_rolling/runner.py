@@ -132,7 +132,7 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
         profile = profiling.Profile(comm)
         problem = models.create_problem(scene, comm)
         if resume_from is not None:
-            checkpoint.check(resume_from[0], scene, problem.num_dofs, comm.size, folder)
+            checkpoint.check(resume_from[0], scene, problem.num_dofs, folder)
         solver = select.create_solver(problem)
         probes = output.ProbeSet(problem.msh, scene.output.probes, scene.reference_centre,
                                  scene.wheel.outer_radius)

@@ -1,6 +1,6 @@
 """Checkpoint and restart (``checkpoint.py``, ``fenics-rolling run --resume``): a run stopped and
-resumed, once in the settle and once in the drive, reproduces the uninterrupted run; a checkpoint
-of another scene, mesh or process count is refused with one line."""
+resumed, once in the settle and once in the drive, reproduces the uninterrupted run, also on
+another number of processes; a checkpoint of another scene is refused with one line."""
 
 import subprocess
 import sys
@@ -68,20 +68,23 @@ def _cli(*args):
 def test_resume_continues_a_completed_run_in_place_and_refuses_another_scene(tmp_path):
     """fenics-rolling run --resume DIR --set time.drive_time=...: the run goes on in DIR, its
     CSV files continue where the checkpoint was (the same rows as a run of the longer drive
-    from the start, to round-off); another scene key, or a folder without a checkpoint, is
-    refused with one line and exit status 2."""
+    from the start, to round-off), here resumed under mpirun -n 2 from a serial run (serial =
+    2 ranks to round-off, 1e-9 of each column's scale); another scene key, or a folder without
+    a checkpoint, is refused with one line and exit status 2."""
     keys = [item for key in SCENE for item in ("--set", key)]
     whole, part = tmp_path / "whole", tmp_path / "part"
     assert _cli("run", "--out", str(whole), "--quiet", *keys,
                 "--set", "time.drive_time=0.15").returncode == 0
     assert _cli("run", "--out", str(part), "--quiet", *keys).returncode == 0
-    resumed = _cli("run", "--resume", str(part), "--quiet", "--set", "time.drive_time=0.15")
+    resumed = subprocess.run(["mpirun", "-n", "2", sys.executable, "-m", "fenics_rolling", "run",
+                              "--resume", str(part), "--quiet", "--set", "time.drive_time=0.15"],
+                             env=SUBPROCESS_ENV, capture_output=True, text=True, timeout=600)
     assert resumed.returncode == 0, resumed.stderr
     a = run_folder.read_csv(whole / "timeseries.csv")
     b = run_folder.read_csv(part / "timeseries.csv")
     assert len(a["t"]) == len(b["t"])
     for name in ("t", "v1", "omega", "normal_force", "tangential_force", "energy_residual"):
-        assert np.allclose(a[name], b[name], rtol=0, atol=1e-10 * np.max(np.abs(a[name])))
+        assert np.allclose(a[name], b[name], rtol=0, atol=1e-9 * np.max(np.abs(a[name])))
     meta = run_folder.read_json(part / "run.json")
     assert meta["status"] == "completed" and len(meta["resumed"]) == 1
     refused = _cli("run", "--resume", str(part), "--set", "material.young_modulus=1e7")

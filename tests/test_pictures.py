@@ -257,11 +257,13 @@ def test_animate_drive(run_folder, tmp_path):
     frames = iio.imread(path, index=None)
     assert frames.shape[0] == 4 and frames.shape[1:3] == (300, 400)
     # the fixed colour range: the scalar bar's labels (dark grey pixels; the bar's colours go
-    # through each frame's GIF palette) are the same in every frame; the wheel is in each
+    # through each frame's GIF palette) are the same in every frame; the wheel is in each.
+    # Each frame's palette moves some antialiased label pixels across the grey threshold (up
+    # to 5 % measured, where the patch turns bright); other labels would change most of them.
     bar = frames[:, 30:, int(0.82 * 400):, :3].astype(int)
     text = (bar.max(axis=-1) < 180) & ~coloured(bar)
     assert text[0].sum() > 100
-    assert all((t != text[0]).sum() < 0.02 * text[0].sum() for t in text)
+    assert all((t != text[0]).sum() < 0.1 * text[0].sum() for t in text)
     assert all(coloured(f)[:, : int(0.8 * 400)].sum() > 2000 for f in frames)
     two = pictures.animate_drive(run_folder, tmp_path / "two", max_frames=2,
                                  window_size=(200, 150))

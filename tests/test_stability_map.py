@@ -116,7 +116,13 @@ def test_stability_csv(smoke):
 
 def test_stable_and_unstable_steps(smoke):
     """The default step converges with a closed energy audit; a step 8 times too large for the
-    sticking friction (generalised-alpha, no halving) is not classified converged."""
+    sticking friction (generalised-alpha, no halving) is either not classified converged or
+    visibly worse: with the forces and the audit at the force level (issue 15) it no longer
+    blows up in the audit (energy measure 1.6 %, chatter 0.056, against 0.17 % and 0.0019 at
+    the default step: the period-2 flip of the sticking points' end-of-step velocities cancels
+    at the level n+1-alpha_f, where the forces act); the end-of-step audit had read it as
+    0.4-0.7 chatter and a blow-up. Asserted: 5 times the default step's energy measure and 10
+    times its chatter, if converged."""
     out, result = smoke
     assert result.returncode == 0, result.stderr[-3000:]
     nu_map = sorted((r for r in _rows(out / "stability.csv")
@@ -126,11 +132,10 @@ def test_stable_and_unstable_steps(smoke):
     assert small["class"] == "converged", small
     assert float(small["energy_measure"]) < 0.02      # measured 0.004
     assert 1.0 <= float(small["mean_iterations"]) < 6.0
-    assert large["class"] != "converged", large
-    # the failure is the step-to-step chatter of F_T, not a crash
-    assert large["class"] in ("energy blow-up", "diverged")
-    if large["class"] == "energy blow-up":          # chatter measured 0.40-0.68 against 0.04
-        assert float(large["chatter"]) > 3 * float(small["chatter"])
+    assert large["class"] in ("converged", "energy blow-up", "diverged"), large   # no crash
+    if large["class"] != "diverged":
+        assert float(large["energy_measure"]) > 5 * float(small["energy_measure"]), large
+        assert float(large["chatter"]) > 10 * float(small["chatter"]), large
 
 
 def test_linear_rotation_outputs(smoke):
