@@ -19,6 +19,7 @@ from dolfinx import fem
 from mpi4py import MPI
 
 from fenics_rolling import compat, geometry, profiling
+from fenics_rolling.braking import ImplicitBrake
 from fenics_rolling.physics import contact, forms, kinematics, loads, materials, time_integration
 from fenics_rolling.rigid_body import RigidBody, RigidBodyIntegrals
 from fenics_rolling.scene import Scene
@@ -49,6 +50,8 @@ class RollingProblem:
         self.params = forms.SceneParameters.create(msh, scene, wheel.centre)
         self.integrator = time_integration.Integrator.create(msh)
         self.loads = loads.AxleLoads.create(msh)        # at the residual's time level
+        #: the braking moment at the unknown's rotation rate, armed by a step's solve
+        self.brake = ImplicitBrake(self)
         self.measures = forms.Measures.create(msh, wheel.facet_tags,
                                               scene.solver.quadrature_degree,
                                               scene.solver.contact_quadrature_degree)
@@ -149,7 +152,9 @@ class RollingProblem:
                 forms.delta_W_ext(hub, phi, m.ds_hub))
 
     def assemble_residual(self, b) -> None:
-        """Assemble the model's residual at the current unknown ``u`` into the PETSc vector b."""
+        """Assemble the model's residual at the current unknown ``u`` into the PETSc vector b
+        (an armed brake first sets the moment from ``u``: ``braking.ImplicitBrake``)."""
+        self.brake.update()
         self.model.assemble_residual(b)
         self.constrain(b)
 

@@ -203,7 +203,9 @@ class Loads(Section):
         axle_load: Axle load F_G, downward on the hub (N/m), >= 0.
         axle_mass: Extra mass lumped on the axle (kg/m), >= 0.
         moment: Driving moment (N m/m), any finite value; positive drives the wheel in +x.
-        braking_moment: Braking moment (N m/m), >= 0; opposes the rotation.
+        braking_moment: Braking moment B (N m/m), >= 0; opposes the rotation:
+            -B (2/pi) arctan(omega R / nu), nu = friction.regularisation_velocity, at the
+            rotation rate of the step's unknown end state (implicit; ``braking``).
         axle_force: Horizontal force F_Z on the axle (N/m), any finite value; + is +x.
         lateral_force: Lateral force on the axle along +z (N), 3D only (must be 0 in 2D); ramped
             in with the drive loads.

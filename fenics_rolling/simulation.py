@@ -118,8 +118,7 @@ class Simulation:
         self.comm = problem.comm
         self.recorder = recorder or Recorder(comm=self.comm)
         self.stop_requested = stop_requested or (lambda: False)
-        self.schedule = LoadSchedule(scene.loads, scene.wheel, scene.friction, scene.time.dt,
-                                     problem.wheel_mass)
+        self.schedule = LoadSchedule(scene.loads, scene.wheel, scene.friction)
         self.damping = settle.SettleDamping(scene, problem)
         self.series = TimeSeries(problem)
         self.validity = LinearValidity(scene, self.comm)
@@ -177,20 +176,30 @@ class Simulation:
     def _omega(self) -> float:
         return -self.problem.rigid_body().omega_z
 
-    def load_levels(self, t: float, omega: float) -> tuple:
-        """(F_G, F_Z, net moment, gravity, lateral force) at time t in the current phase."""
+    def load_levels(self, t: float, omega: float = 0.0) -> tuple:
+        """(F_G, F_Z, net moment, gravity, lateral force) at time t in the current phase, the
+        braking moment at the rotation rate ``omega`` (none at 0)."""
         return self.schedule.levels(t, self.drive_start, omega)
 
     # -- one step -----------------------------------------------------------------------------
-    def _try_step(self, dt: float, omega: float):
+    def _try_step(self, dt: float):
+        """One solve from the predictor; the braking moment at the unknown's rotation rate
+        (``braking.ImplicitBrake``, armed for the solve only)."""
         p = self.problem
         _, alpha_f, beta, gamma = self.scheme
         p.integrator.dt.value = dt
-        p.loads.set(*self.load_levels(self.t + (1.0 - alpha_f) * dt, omega))
+        t_force = self.t + (1.0 - alpha_f) * dt
+        levels = self.load_levels(t_force)
+        p.loads.set(*levels)
+        p.brake.arm(self.schedule.braking(t_force, self.drive_start), levels[2],
+                    self.schedule.omega_reg)
         u, u_n, v_n, a_n = p.u.x.array, p.u_n.x.array, p.v_n.x.array, p.a_n.x.array
         u[:] = time_integration.predictor(u_n, v_n, a_n, dt, beta, gamma)
-        with self.profile.remainder("solve"):
-            result = self.solver.solve()
+        try:
+            with self.profile.remainder("solve"):
+                result = self.solver.solve()
+        finally:
+            p.brake.disarm()
         self.stats["newton_iterations"] += result.iterations
         if not result.converged:
             self.stats["failed_solves"] += 1
@@ -209,7 +218,7 @@ class Simulation:
         retries = 0
         while True:
             dt = min(self.dt, limit, t_target - self.t)
-            result = self._try_step(dt, omega)
+            result = self._try_step(dt)
             if result.converged:
                 break
             retries += 1

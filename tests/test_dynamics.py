@@ -56,8 +56,10 @@ def test_towed_and_braked_wheels_roll_at_the_analytic_acceleration(case, kind):
     line move at omega delta relative to each other), so it slides and dissipates about
     kappa F_N delta / (4 R) per unit distance: 16 N/m at kappa = 3 on k = 1e8 Pa/m, measured
     here as 3 % of the towing force. A stiffer bed (k = 1e9, delta = 0.3 mm) and kappa = 1 bring
-    it to ~1 N/m, 0.3 % of the loads below. Tolerance 1 % (measured: towed 0.1 %, braked 0.6 %),
-    as for the driven case; the braking regularisation under-brakes by < 0.5 %.
+    it to ~1 N/m, 0.3 % of the loads below. Tolerance 1 % (measured: towed 0.1 %, braked 0.28 %
+    over, both kinds: the rolling resistance), as for the driven case; the implicit braking law
+    (omega_reg = nu / R, ``braking``) under-brakes by (2/pi) omega_reg / omega ~ 1e-4 (the
+    explicit law of commit 0db0a93, omega_reg = 2 dt B / (pi J), by ~0.7 %: 0.48 % under).
     """
     load = ["loads.axle_force=400.0"] if case == "towed" else \
         ["loads.braking_moment=150.0", "time.initial_speed=0.6"]

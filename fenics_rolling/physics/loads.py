@@ -5,7 +5,8 @@ driving moment M or the braking moment B; they act on the hub boundary of the re
 configuration as tractions (``hub_traction``). Their levels at a time are ``AxleLoads``
 (fem.Constants, so that a scene compiles once); ``LoadSchedule`` says what they are at a time:
 gravity and F_G ramped in (sin^2) over ``loads.ramp_time`` from t = 0, M, B, F_Z and F_L ramped
-in likewise from the start of the drive.
+in likewise from the start of the drive. The braking moment depends on the rotation rate
+(``braking_law``); a time step evaluates it at the unknown state (``fenics_rolling.braking``).
 """
 
 from __future__ import annotations
@@ -56,38 +57,54 @@ class AxleLoads:
         self.lateral_force.value = lateral_force
 
 
+def braking_law(braking_moment: float, omega: float, omega_reg: float) -> tuple[float, float]:
+    """The braking moment's contribution to the net axle moment at the rotation rate omega,
+    -B (2/pi) arctan(omega / omega_reg), and its derivative with respect to omega."""
+    if braking_moment <= 0.0:
+        return 0.0, 0.0
+    x = omega / omega_reg
+    return (-braking_moment * (2.0 / math.pi) * math.atan(x),
+            -braking_moment * (2.0 / math.pi) / (omega_reg * (1.0 + x * x)))
+
+
 class LoadSchedule:
     """The load levels of a scene at a time: ramps, phases and the braking law."""
 
-    def __init__(self, loads, wheel, friction, dt: float, wheel_mass: float):
-        """``loads``, ``wheel``, ``friction``: the scene's sections; ``dt``: time.dt (s);
-        ``wheel_mass``: the discrete wheel's (kg/m), for the braking law's regularisation."""
+    def __init__(self, loads, wheel, friction):
+        """``loads``, ``wheel``, ``friction``: the scene's sections."""
         self.loads = loads
-        polar = 0.5 * wheel_mass * (wheel.outer_radius**2 + wheel.hub_radius**2)
-        #: omega_reg of the braking law (rad/s), see ``levels``
-        self.omega_reg = max(friction.regularisation_velocity / wheel.outer_radius,
-                             2.0 * dt * loads.braking_moment / (math.pi * polar)) \
-            if loads.braking_moment > 0.0 else 0.0
+        #: omega_reg of the braking law (rad/s): the friction's regularisation velocity nu
+        #: mapped to the tread, nu / R, independent of the time step (see ``levels``)
+        self.omega_reg = (friction.regularisation_velocity / wheel.outer_radius
+                          if loads.braking_moment > 0.0 else 0.0)
 
-    def levels(self, t: float, drive_start: float | None, omega: float
+    def _drive_ramp(self, t: float, drive_start: float | None) -> float:
+        return 0.0 if drive_start is None else smooth_ramp(t - drive_start,
+                                                            self.loads.ramp_time)
+
+    def braking(self, t: float, drive_start: float | None) -> float:
+        """The braking moment B at time t, ramped in with the drive (0 while settling)."""
+        return self.loads.braking_moment * self._drive_ramp(t, drive_start)
+
+    def levels(self, t: float, drive_start: float | None, omega: float = 0.0
                ) -> tuple[float, float, float, float, float]:
         """(F_G, F_Z, net moment, gravity, lateral force) at time t; ``drive_start`` is None
-        in the settle phase; the braking moment uses the rotation rate ``omega``.
+        in the settle phase; the braking moment is that at the rotation rate ``omega``.
 
-        B opposes the rotation: -B (2/pi) arctan(omega / omega_reg), evaluated with the rotation
-        rate at the start of the step (explicit). Linearised about omega = 0 that is
-        J omega' = -(2 B / (pi omega_reg)) omega, stable for dt < pi J omega_reg / B; omega_reg =
-        2 dt B / (pi J) keeps a factor 2 of margin (and at least nu / R), and under-brakes a
-        wheel turning at omega by (2/pi) omega_reg / omega (0.4 % at 1.6 rad/s, B = 100 N m/m).
+        B opposes the rotation: -B (2/pi) arctan(omega / omega_reg) (``braking_law``), with
+        omega_reg = nu / R, the friction's regularisation mapped to the tread; a wheel turning
+        at omega is under-braked by (2/pi) omega_reg / omega (2e-4 at 1 rad/s on the default
+        scene). The law is stiff (dM/domega = 2 B / (pi omega_reg)), so a time step evaluates
+        it implicitly, at the rate of the unknown state (``braking.ImplicitBrake``); ``omega``
+        here is for a known state (the consistent acceleration of the stored one), and omega
+        = 0 gives the levels without the brake.
         """
         loads = self.loads
         weight_ramp = smooth_ramp(t, loads.ramp_time)
-        drive_ramp = 0.0 if drive_start is None else smooth_ramp(t - drive_start,
-                                                                  loads.ramp_time)
+        drive_ramp = self._drive_ramp(t, drive_start)
         moment = loads.moment * drive_ramp
         if loads.braking_moment > 0.0:
-            moment -= drive_ramp * loads.braking_moment * (2.0 / math.pi) * math.atan(
-                omega / self.omega_reg)
+            moment += braking_law(drive_ramp * loads.braking_moment, omega, self.omega_reg)[0]
         return (loads.axle_load * weight_ramp, loads.axle_force * drive_ramp, moment,
                 loads.gravity * weight_ramp, loads.lateral_force * drive_ramp)
 
@@ -116,6 +133,13 @@ def hub_traction(N, u, hub_length, hub_area, loads: AxleLoads):
     dead = ufl.as_vector(forces) / hub_length
     follower = -loads.moment / (2.0 * hub_area) * (F * T)
     return dead + follower
+
+
+def moment_traction(N, u, hub_area):
+    """The follower traction of a unit axle moment, -1/(2 A_h) F T (``hub_traction``): the
+    derivative of the hub traction with respect to M."""
+    T = ufl.as_vector((N[1], -N[0]) + (0.0,) * (len(u) - 2))
+    return -1.0 / (2.0 * hub_area) * (kinematics.deformation_gradient(u) * T)
 
 
 def hub_geometry(X, N, centre, ds_hub):

@@ -12,7 +12,7 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from fenics_rolling import compat, profiling
+from fenics_rolling import braking, compat, profiling
 from fenics_rolling.solvers.anderson import AndersonMixing
 from fenics_rolling.solvers.bulk_factor import BulkFactor
 from fenics_rolling.solvers.snes import SolveResult
@@ -47,7 +47,9 @@ class CondensedNewton:
     ~1e3 times stiffer than the wheel) converges quadratically; what is left out of T (the
     rotation's dependence on u, the follower moment's load stiffness) is of the order of the
     strain, so the rate is
-    linear with a small factor. Each correction is backtracked until the residual norm falls.
+    linear with a small factor. An armed brake (``braking.ImplicitBrake``) adds its rank-1
+    term a g^T to T, solved exactly by Sherman-Morrison with one more solve. Each correction
+    is backtracked until the residual norm falls.
     A is factorised once per time step size (a few are cached for the adaptive steps).
     """
 
@@ -225,30 +227,38 @@ class CondensedNewton:
         entry["count"] = count
 
     def _step(self, entry: dict, D: np.ndarray) -> None:
-        """Solve T dx = b for the Newton correction, into ``self._y`` (global frame)."""
-        factor = entry["factor"]
-        self.b.copy(self._rb)
-        self._rotate(self._rb, D.T)
+        """Solve T dx = b for the Newton correction, into ``self._y`` (global frame); with an
+        armed brake T + a g^T (``braking``: Sherman-Morrison, one more solve with T)."""
         with profiling.timer("jacobian assembly"):
             active, Kc = self._contact_block()
-        factor.solve(self._rb, self._y)
+            rank_one = self.problem.brake.rank_one()
+        braking.sherman_morrison(lambda rhs, out: self._solve(entry, D, active, Kc, rhs, out),
+                                 self.b, self._y, rank_one)
+
+    def _solve(self, entry: dict, D: np.ndarray, active, Kc, rhs: PETSc.Vec,
+               out: PETSc.Vec) -> None:
+        """out = T^-1 rhs (global frame) with the contact block (active, Kc)."""
+        factor = entry["factor"]
+        rhs.copy(self._rb)
+        self._rotate(self._rb, D.T)
+        factor.solve(self._rb, out)
         if len(active):
             turn = np.kron(np.eye(len(active) // self.gdim), D)   # D on every node
             Kc_b = turn.T @ Kc @ turn                      # D^T (node block) D
             pos = np.searchsorted(self.tread, active)
             self._complete(entry, pos)
             slots = entry["slot"][pos]
-            y_c = self._gather(self._y, active)
+            y_c = self._gather(out, active)
             lam = np.linalg.solve(np.eye(len(active)) + Kc_b @ entry["G"][np.ix_(pos, slots)],
                                   Kc_b @ y_c)
             if entry["Z"] is not None:      # A^-1 (r_b - P_c^T l) = y - (A^-1 P_c^T) l
-                self._y.array[:] -= lam @ entry["Z"][slots]
+                out.array[:] -= lam @ entry["Z"][slots]
             else:
                 rstart, rend = self._rb.getOwnershipRange()
                 mine = (active >= rstart) & (active < rend)
                 self._rb.array[active[mine] - rstart] -= lam[mine]
-                factor.solve(self._rb, self._y)
-        self._rotate(self._y, D)
+                factor.solve(self._rb, out)
+        self._rotate(out, D)
 
     def _residual(self) -> float:
         with profiling.timer("residual assembly"):

@@ -53,7 +53,9 @@ def newton_solver(problem, snes_type: str, atol: float) -> NewtonSolver:
     return NewtonSolver(problem.comm, model.residual_form, model.jacobian_form, problem.u,
                         snes_type=snes_type, max_iterations=sc.solver.max_iterations, atol=atol,
                         linear_solver=linear_solver(sc, problem.num_dofs), bcs=problem.bcs,
-                        constrain=problem.constrain)
+                        constrain=problem.constrain, before_residual=problem.brake.update,
+                        rank_one=problem.brake.rank_one if sc.loads.braking_moment > 0.0
+                        else None)
 
 
 def create_solver(problem):

@@ -22,6 +22,7 @@ reason), which the caller treats as a failed step like any other divergence.
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
 
 import numpy as np
@@ -143,7 +144,7 @@ class NewtonSolver:
     def __init__(self, comm, residual_form, jacobian_form, u, *, snes_type: str,
                  max_iterations: int, atol: float, rtol: float = 1e-10,
                  linear_solver: str = "lu", near_nullspace: PETSc.NullSpace | None = None,
-                 bcs=(), constrain=None):
+                 bcs=(), constrain=None, before_residual=None, rank_one=None):
         """``linear_solver``: one of ``LINEAR_SOLVERS``; ``near_nullspace``: set on the Jacobian
         (for "gamg" the rigid-body modes of ``u``'s space when not given)."""
         if linear_solver not in LINEAR_SOLVERS:
@@ -154,6 +155,15 @@ class NewtonSolver:
         # ``constrain(b)`` zeroes the residual there (RollingProblem.constrain)
         self.bcs = list(bcs)
         self.constrain = constrain
+        # ``before_residual()``: called before each residual assembly (the implicit braking
+        # moment from the iterate, ``braking.ImplicitBrake.update``); ``rank_one()``: None or
+        # (a, g), a rank-1 term a g^T of the Jacobian that the form does not have (the brake's,
+        # ``ImplicitBrake.rank_one``). With it the Jacobian is a shell, the assembled one plus
+        # a g^T, preconditioned by the assembled one: GMRES (for "lu" too: with the exact LU of
+        # the assembled part it converges in 2 iterations, a rank-1 perturbation).
+        self.before_residual = before_residual
+        self._rank_one = rank_one
+        self._shell = None
         self.u = u
         self.residual_form = residual_form
         self.jacobian_form = jacobian_form
@@ -186,9 +196,19 @@ class NewtonSolver:
         snes.setType(snes_type)
         snes.setTolerances(rtol=rtol, atol=atol, max_it=max_iterations)
         snes.setFunction(self._residual, self.b)
-        snes.setJacobian(self._jacobian, self.A)
+        if rank_one is None:
+            snes.setJacobian(self._jacobian, self.A)
+        else:
+            self._shell = _RankOneShell(self.A)
+            self.J = PETSc.Mat().createPython(self.A.getSizes(), self._shell, comm=comm)
+            self.J.setUp()
+            _SHELLS.append(self)
+            snes.setJacobian(self._jacobian, self.J, self.A)
         snes.setFromOptions()
         snes.getKSP().setFromOptions()
+        if rank_one is not None and linear_solver == "lu":
+            snes.getKSP().setType("gmres")
+            snes.getKSP().setTolerances(rtol=1e-12, max_it=50)
         self.snes = snes
 
     def _set_state(self, x: PETSc.Vec) -> None:
@@ -199,6 +219,8 @@ class NewtonSolver:
     def _residual(self, snes, x, b) -> None:
         with profiling.timer("residual assembly"):
             self._set_state(x)
+            if self.before_residual is not None:
+                self.before_residual()
             compat.assemble_vector_into(b, self.residual_form)
             if self.constrain is not None:
                 self.constrain(b)
@@ -206,7 +228,10 @@ class NewtonSolver:
     def _jacobian(self, snes, x, A, P) -> None:
         with profiling.timer("jacobian assembly"):
             self._set_state(x)
-            compat.assemble_matrix_into(A, self.jacobian_form, self.bcs)
+            # with a rank-1 term A is the shell and P the assembled part, its preconditioner
+            compat.assemble_matrix_into(P, self.jacobian_form, self.bcs)
+            if self._shell is not None:
+                self._shell.set(self._rank_one())
         # Factorise here, so that the profile tells the factorisation from the solves; the
         # KSP's own set-up then finds the operator unchanged and keeps the factor. With an
         # iterative linear solver the "factorisation" is the preconditioner's set-up (the AMG
@@ -239,8 +264,45 @@ class NewtonSolver:
 
     def destroy(self) -> None:
         self.snes.destroy()
+        if self._shell is not None:
+            self._shell.set(None)
+            self.J.destroy()
+            self._shell = None
+            if self in _SHELLS:
+                _SHELLS.remove(self)
         if self._own_nullspace:
             self.near_nullspace.destroy()
         self.A.destroy()
         self.b.destroy()
         self.x.destroy()
+
+
+#: The solvers with a python-context Jacobian not destroyed yet: destroyed at exit, before
+#: PETSc finalises (a python matrix collected after that crashes the interpreter's exit).
+_SHELLS: list = []
+
+
+@atexit.register
+def _destroy_shells() -> None:
+    for solver in list(_SHELLS):
+        solver.destroy()
+
+
+class _RankOneShell:
+    """The Jacobian A + a g^T as a PETSc python matrix (``NewtonSolver(rank_one=...)``)."""
+
+    def __init__(self, A: PETSc.Mat):
+        self.A = A
+        self.pair = None
+
+    def set(self, pair) -> None:
+        if self.pair is not None:
+            for vec in self.pair:
+                vec.destroy()
+        self.pair = pair
+
+    def mult(self, mat, x: PETSc.Vec, y: PETSc.Vec) -> None:
+        self.A.mult(x, y)
+        if self.pair is not None:
+            a, g = self.pair
+            y.axpy(g.dot(x), a)
