@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
+from fenics_rolling import compat
 from fenics_rolling.scene import MODEL_KINDS, load_scene
 from fenics_rolling.simulation import Simulation
 
@@ -264,3 +265,134 @@ def test_consistent_acceleration_keeps_the_constrained_sides():
                                     op=MPI.MAX) == 0.0
     assert MPI.COMM_WORLD.allreduce(float(np.max(np.abs(a_z[inside]), initial=0.0)),
                                     op=MPI.MAX) > 1e-3
+
+
+def _free_3d_problem(kind: str = "linear-corotational"):
+    """A 3D problem of the kind in free space (no bedding, loads or gravity), with a residual that
+    is the elastic plus viscous force at (u_n, v_n): inertia off, alpha_f = 1 (as
+    ``test_models._rigidly_turned``)."""
+    from fenics_rolling.models import create_problem
+    p = create_problem(load_scene(None, COARSE_3D + ["wheel.width=0.1", f"model.kind={kind}"]),
+                       MPI.COMM_WORLD)
+    p.params.level.value = -100.0          # the bedding far below the wheel
+    p.loads.set(0.0, 0.0, 0.0, 0.0)
+    it = p.integrator
+    it.inertia.value, it.settle_damping.value, it.dt.value = 0.0, 0.0, 1e-3
+    it.set_scheme(0.0, 1.0, 0.25, 0.5)
+    return p
+
+
+#: A cambered (0.2 rad about x), spinning (1 rad about the turned axle) and yawed (0.1 rad) tyre
+CAMBERED = rotation_matrix(1, 0.1) @ rotation_matrix(0, 0.2) @ rotation_matrix(2, 1.0)
+
+
+def _owned_rows_3d(p):
+    n = p.V.dofmap.index_map.size_local
+    return p.V.tabulate_dof_coordinates()[:n] - np.asarray(p.mass_centre)
+
+
+def _global_sum(x) -> np.ndarray:
+    return MPI.COMM_WORLD.allreduce(np.asarray(x, dtype=float))
+
+
+def _rotation_angle(R: np.ndarray) -> float:
+    return math.acos(max(-1.0, min(1.0, 0.5 * (np.trace(R) - 1.0))))
+
+
+@pytest.mark.mpi
+def test_corotational_frame_turns_a_cambered_3d_wheel():
+    """A 3D tyre in free space turned rigidly about a tilted axis (camber 0.2 rad, yaw 0.1 rad,
+    a spin of 1 rad): the linear-corotational kind reads no strain energy and no force, as the
+    2D ``test_rigid_rotation_strain_energy_and_force`` (bounds 1e-12 and 1e-9 of E V (1 - cos
+    theta) and of that over R, theta the total angle), and a rigid velocity (a spin about a
+    tilted axis and a translation) no viscous force. The frame's rotation, the one the
+    condensed solver applies to every node, is the rigid one. A frame turning about z only read
+    the tilt as strain (energy ~1e-3 of the scale)."""
+    p = _free_3d_problem()
+    mat = p.scene.material
+    r = _owned_rows_3d(p)
+    turned = r @ CAMBERED.T
+    d = turned - r
+    n = len(p.u_n.x.array) // 3
+    full = p.V.tabulate_dof_coordinates()[:n] - np.asarray(p.mass_centre)
+    for f in (p.u_n, p.u):
+        f.x.array[:] = (full @ CAMBERED.T - full).ravel()
+    p.v_n.x.array[:] = 0.0
+    p.a_n.x.array[:] = 0.0
+    volume = p.body.mass / mat.density
+    theta = _rotation_angle(CAMBERED)
+    scale = mat.young_modulus * volume * (1.0 - math.cos(theta))
+    energy = p.scalar("strain_energy")
+    assert abs(energy) <= 1e-12 * scale
+    b = compat.assemble_vector_new(p.model.tangent.boundary_form)
+    p.assemble_residual(b)
+    assert b.norm() <= 1e-9 * scale / p.scene.wheel.outer_radius
+    assert np.allclose(p.model.tangent.rotation(), CAMBERED, rtol=0.0, atol=1e-12)
+    # a rigid velocity: spin about a tilted axis, and a translation
+    model = p.model
+    force = model.K.createVecLeft()
+    model.bulk_force(d, np.zeros_like(d), force)
+    elastic = force.array_r.copy()
+    rigid = np.cross(np.array([0.7, -0.4, 3.0]), turned) + np.array([0.5, -0.2, 0.3])
+    model.bulk_force(d, rigid, force)
+    assert _global_sum(np.sum(np.abs(force.array_r - elastic))) \
+        <= 1e-9 * scale / p.scene.wheel.outer_radius
+
+
+def _strained_cambered_state(p, seed: int = 1):
+    """Owned rows (d, v): a smooth 3D strain, then the rigid turn CAMBERED; a velocity that spins
+    about a tilted axis and deforms."""
+    r = _owned_rows_3d(p)
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=6) * 1e-2
+    strain = np.column_stack((a[0] * r[:, 0] + a[1] * r[:, 1] ** 2 + a[4] * r[:, 2],
+                              a[2] * r[:, 0] * r[:, 1] + a[3] * r[:, 1],
+                              a[5] * r[:, 2] + a[1] * r[:, 0] * r[:, 2]))
+    x = (r + strain) @ CAMBERED.T
+    d = x - r
+    v = np.cross(np.array([0.5, -0.3, 3.0]), x) + 0.1 * strain[:, ::-1]
+    return d, v
+
+
+def _norm3(x) -> float:
+    return math.sqrt(_global_sum(np.sum(np.asarray(x) ** 2)))
+
+
+@pytest.mark.mpi
+def test_corotational_3d_force_is_the_gradient_and_has_no_moment():
+    """A strained, cambered, yawed and spinning 3D state: the linear-corotational force is
+    dU/dd + dPsi/dv by central differences along random unit directions (to 1e-6 |f|, as the 2D
+    ``test_linearised_forces_are_gradients_of_energy_and_dissipation``), and the elastic and the
+    viscous force have no moment about any axis through the centre (1e-9 R sum |f|)."""
+    p = _free_3d_problem()
+    model = p.model
+    d, v = _strained_cambered_state(p)
+    force, zero = model.K.createVecLeft(), np.zeros_like(v)
+    model.bulk_force(d, zero, force)
+    elastic = force.array_r.copy()
+    model.bulk_force(d, v, force)
+    viscous = force.array_r - elastic
+    tau = float(p.params.retardation_time.value)
+
+    def energies(d, v):
+        u_el, u_rate, _ = model.frame.state(d, v)
+        return 0.5 * model.energy_form(u_el), 0.5 * tau * model.energy_form(u_rate)
+
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        e = rng.normal(size=d.shape)
+        e /= _norm3(e)
+        h = 1e-6 * _norm3(d)
+        dU = (energies(d + h * e, v)[0] - energies(d - h * e, v)[0]) / (2.0 * h)
+        hv = 1e-4 * _norm3(v)
+        dPsi = (energies(d, v + hv * e)[1] - energies(d, v - hv * e)[1]) / (2.0 * hv)
+        f_e = _global_sum(np.sum(elastic * e.ravel()))
+        f_v = _global_sum(np.sum(viscous * e.ravel()))
+        assert abs(f_e - dU) <= 1e-6 * _norm3(elastic)
+        assert abs(f_v - dPsi) <= 1e-6 * _norm3(viscous)
+    z = model.frame.fit(d)[0]
+    arm = _owned_rows_3d(p) + np.asarray(p.mass_centre) + d - z
+    R = p.scene.wheel.outer_radius
+    for f in (elastic, viscous):
+        moment = _global_sum(np.sum(np.cross(arm, f.reshape(-1, 3)), axis=0))
+        assert np.max(np.abs(moment)) <= 1e-9 * R * _global_sum(np.sum(np.abs(f)))

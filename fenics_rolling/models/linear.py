@@ -6,9 +6,12 @@ elastic displacement u~ and rate u~' (``frames``) and the small-strain stiffness
 ``physics.materials.hooke_stress``), C = tau K:
     U = 1/2 u~^T K u~,  Psi = 1/2 u~'^T C u~',  f = P^T D K (u~ + tau u~'),
 with P^T = I - grad(alpha) w^T, w = e_z x (x - z), in the corotational frame (D = I, P = I in
-the global one). f is exactly dU/du + dPsi/dv: the extra term removes the moment that D K u~
-has at finite deformation (w^T f = 0), so a rigidly moving body feels no force at any angle, the
-internal forces keep the angular momentum, and the energy audit closes as in the nonlinear kind.
+the global one). In 3D D is the full best-fit rotation R (the polar factor of
+``frames.CorotationalFrame``) and P^T = I - sum_k grad(theta_k) w_k^T over its three rotation
+parameters, w_k = e_k x (x - z). f is exactly dU/du + dPsi/dv: the extra term removes the moment
+that D K u~ has at finite deformation (w^T f = 0; in 3D about every axis), so a rigidly moving
+body (in 3D also with a tilted axle) feels no force at any angle, the internal forces keep the
+angular momentum, and the energy audit closes as in the nonlinear kind.
 
 ``"linear"`` is Eq. (8) literally (the global frame): a rigid rotation by alpha strains the body
 by (cos alpha - 1) I, the spurious strain that makes the kind fail on a rolling wheel
@@ -71,7 +74,8 @@ class StoredTangent:
             self.problem.integrator.values(), float(self.problem.params.retardation_time.value))
 
     def rotation(self) -> np.ndarray:
-        """D(alpha) of the current unknown at the force level (identity in the global frame)."""
+        """The frame's rotation of the current unknown at the force level, applied to every node:
+        D(alpha) in 2D, the polar factor R in 3D (identity in the global frame)."""
         p = self.problem
         if not self.frame.corotational:
             return np.eye(p.gdim)
@@ -95,8 +99,6 @@ class LinearModel:
         self.K = self.tangent.K
         self._state = self.K.createVecRight()
         self._force = self.K.createVecRight()
-        self._work = self.K.createVecRight()
-        self._moment_arm = self.K.createVecRight()
         self._work2 = self.K.createVecRight()
 
     def bulk_force(self, d: np.ndarray, v: np.ndarray, out: PETSc.Vec) -> None:
@@ -107,13 +109,10 @@ class LinearModel:
         self.K.mult(self._state, out)
         if turned is None:
             return
-        D, w, cs = turned
+        D = turned[0]
         arr = out.array.reshape(-1, self.problem.gdim)
         arr[:] = arr @ D.T                          # rows: D K (u~ + tau u~')
-        self._moment_arm.array[:] = w.ravel()
-        moment = self._moment_arm.dot(out)
-        self.frame.grad_alpha(cs, self._work)
-        out.axpy(-moment, self._work)               # P^T: no moment about z
+        self.frame.remove_moment(turned, out)       # P^T: no moment (about z in 2D)
 
     def assemble_residual(self, b: PETSc.Vec) -> None:
         """Residual of Eq. (8) at the generalised-alpha levels, as in the nonlinear kind."""
