@@ -30,6 +30,20 @@ SUBPROCESS_ENV = dict(study.ENV,
 COARSE = ["mesh.size=0.02", "mesh.tread_size=0.02", "output.probes=[]", "output.fields=false"]
 
 
+def free_problem(overrides):
+    """A problem of the default scene with ``overrides`` in free space (no bedding, loads or
+    gravity), with a residual that is the elastic plus viscous force at (u_n, v_n): inertia
+    off, alpha_f = 1."""
+    from fenics_rolling.models import create_problem
+    p = create_problem(load_scene(None, list(overrides)), MPI.COMM_WORLD)
+    p.params.level.value = -100.0          # the bedding far below the wheel
+    p.loads.set(0.0, 0.0, 0.0, 0.0)
+    it = p.integrator
+    it.inertia.value, it.settle_damping.value, it.dt.value = 0.0, 0.0, 1e-3
+    it.set_scheme(0.0, 1.0, 0.25, 0.5)
+    return p
+
+
 def simulation(*overrides: str) -> Simulation:
     """A Simulation of the default scene with the coarse mesh and the given overrides."""
     return Simulation.from_scene(load_scene(None, COARSE + list(overrides)), MPI.COMM_WORLD)

@@ -9,12 +9,11 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from conftest import COARSE, column, simulation
+from conftest import COARSE, column, free_problem, simulation
 from fenics_rolling import compat
-from fenics_rolling.models import create_problem
 from fenics_rolling.models.frames import rotation
 from fenics_rolling.models.linear import spurious_rotation_energy
-from fenics_rolling.scene import MODEL_KINDS, load_scene
+from fenics_rolling.scene import MODEL_KINDS
 from fenics_rolling.summary import summarise
 
 ANGLES = (0.1, 0.5, 1.0, 2.0, math.pi)
@@ -23,13 +22,7 @@ ANGLES = (0.1, 0.5, 1.0, 2.0, math.pi)
 def _rigidly_turned(kind: str):
     """A problem of the kind, in free space (no bedding, loads or gravity), with a residual that
     is the elastic plus viscous force at (u_n, v_n): inertia off, alpha_f = 1."""
-    p = create_problem(load_scene(None, COARSE + [f"model.kind={kind}"]), MPI.COMM_WORLD)
-    p.params.level.value = -100.0          # the bedding far below the wheel
-    p.loads.set(0.0, 0.0, 0.0, 0.0)
-    it = p.integrator
-    it.inertia.value, it.settle_damping.value, it.dt.value = 0.0, 0.0, 1e-3
-    it.set_scheme(0.0, 1.0, 0.25, 0.5)
-    return p
+    return free_problem(COARSE + [f"model.kind={kind}"])
 
 
 def _turn(p, alpha: float) -> None:

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
+from conftest import free_problem
 from fenics_rolling import compat
 from fenics_rolling.scene import MODEL_KINDS, load_scene
 from fenics_rolling.simulation import Simulation
@@ -38,7 +39,7 @@ def test_settled_3d_wheel_carries_its_weight(kind):
     matches rho pi (R^2 - r_h^2) w to 1e-3 on this P2 mesh (curved cells; the geometry test
     has 1e-4 on a finer one). A symmetric wheel gets no lateral force: below 1e-3 W (the
     unstructured mesh is not mirror-symmetric in z; measured 3e-4 W). For every model kind
-    (the linearised ones turn their frame about the axle)."""
+    (the corotational one turns its frame with the best-fit 3D rotation)."""
     width = 0.1
     sim = simulation(*COARSE_3D, *scaled_loads(width), "time.settle_time=0.15",
                      "loads.ramp_time=0.05", f"model.kind={kind}")
@@ -94,6 +95,12 @@ def test_plane_strain_slice_reproduces_the_2d_model(solver):
     # artefact of the mesh not being mirror-symmetric in z (measured 2e-6 of v1)
     assert abs(b[-1]["v3"]) < 1e-4 * abs(b[-1]["v1"])
     assert abs(b[-1]["lateral_slip"]) < 1e-4 * abs(b[-1]["v1"])
+    # the constraint holds exactly (the condensed solver's frame, the best-fit 3D rotation,
+    # has a tilt of ~1e-8 here that would otherwise leak into u_z; it did, 1e-4 m)
+    p = slab.problem
+    assert MPI.COMM_WORLD.allreduce(len(p.constrained)) > 0
+    assert MPI.COMM_WORLD.allreduce(float(np.max(np.abs(p.u.x.array[p.constrained]),
+                                                 initial=0.0)), op=MPI.MAX) == 0.0
 
 
 @pytest.mark.mpi
@@ -268,18 +275,8 @@ def test_consistent_acceleration_keeps_the_constrained_sides():
 
 
 def _free_3d_problem(kind: str = "linear-corotational"):
-    """A 3D problem of the kind in free space (no bedding, loads or gravity), with a residual that
-    is the elastic plus viscous force at (u_n, v_n): inertia off, alpha_f = 1 (as
-    ``test_models._rigidly_turned``)."""
-    from fenics_rolling.models import create_problem
-    p = create_problem(load_scene(None, COARSE_3D + ["wheel.width=0.1", f"model.kind={kind}"]),
-                       MPI.COMM_WORLD)
-    p.params.level.value = -100.0          # the bedding far below the wheel
-    p.loads.set(0.0, 0.0, 0.0, 0.0)
-    it = p.integrator
-    it.inertia.value, it.settle_damping.value, it.dt.value = 0.0, 0.0, 1e-3
-    it.set_scheme(0.0, 1.0, 0.25, 0.5)
-    return p
+    """A 3D tyre of the kind in free space, its residual the bulk force at (u_n, v_n)."""
+    return free_problem(COARSE_3D + ["wheel.width=0.1", f"model.kind={kind}"])
 
 
 #: A cambered (0.2 rad about x), spinning (1 rad about the turned axle) and yawed (0.1 rad) tyre

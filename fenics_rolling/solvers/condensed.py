@@ -35,10 +35,11 @@ class CondensedNewton:
     """Newton for the linearised kinds with a stored factorisation and exact contact condensation.
 
     The tangent of a step is T = D A D^T + Kc with the bulk part A = a_M M + a_K K (D the rotation
-    of the frame, nodewise; M is invariant under it) and the contact Jacobian Kc, which lives on
-    the few tread dofs in contact. A is factorised once per (dt, integrator) and its tread
-    compliance G = P A^-1 P^T (P: all tread dofs) filled in column by column as tread nodes
-    first come into contact (``_complete``); each iteration then solves T dx = r exactly
+    of the frame, nodewise: in 3D the best-fit rotation R; M is invariant under it) and the
+    contact Jacobian Kc, which lives on the few tread dofs in contact. A is factorised once per
+    (dt, integrator) and its tread compliance G = P A^-1 P^T (P: all tread dofs) filled in
+    column by column as tread nodes first come into contact (``_complete``); each iteration
+    then solves T dx = r exactly
     (Woodbury) with one solve with the stored factor and one small dense system:
         r_b = D^T r,  y = A^-1 r_b,  (I + Kc_b G_cc) l = Kc_b y_c,  dx = D (y - Z_c l),
     Kc_b = D^T Kc D on the contact dofs c, Z = A^-1 P^T the tread's columns of A^-1, kept
@@ -249,6 +250,10 @@ class CondensedNewton:
                 self._rb.array[active[mine] - rstart] -= lam[mine]
                 factor.solve(self._rb, self._y)
         self._rotate(self._y, D)
+        if len(self._constrained):
+            # u_z = 0 on the sides: the 3D frame's R mixes z with x and y where the fit has a
+            # (small) tilt, so D y has z entries there; the constrained correction is zero
+            self._y.array[self.problem.constrained] = 0.0
 
     def _residual(self) -> float:
         with profiling.timer("residual assembly"):
