@@ -202,3 +202,21 @@ def test_energy_audit_balances_over_the_drive(kind):
     assert abs(gained("energy_residual")) < 2e-2 * scale
     # dissipation is real and positive, and friction takes most of the input (spinning wheel)
     assert gained("friction_dissipation") > 10.0 * gained("viscous_dissipation") > 0.0
+
+
+def test_a_free_rolling_tyre_reads_rigid_body_slip_but_its_patch_sticks():
+    """Pushed to 0.5 m/s with no moment and no axle force, the soft tyre rolls freely: its
+    patch mostly sticks (stick fraction 0.86) and the p_n-weighted patch-mean slip velocity is
+    ~0 (measured 1.8e-4 m/s), while the rigid-body slip s = v1 - omega h is positive (measured
+    3.3e-3 m/s, 0.65 % of v): the tyre rolls at an effective radius above the centre's height h
+    (README, slip_velocity). Asserted: s > 1e-3 m/s and |patch slip| < s / 5."""
+    sim = simulation("loads.moment=0.0", "loads.axle_force=0.0", "time.initial_speed=0.5",
+                     "time.settle_time=0.1", "loads.ramp_time=0.03", "time.drive_time=0.15")
+    sim.run()
+    after = sim.settle_end + 0.05
+    _, rigid = column(sim, "slip_velocity", "drive", t_from=after)
+    _, patch = column(sim, "patch_slip_velocity", "drive", t_from=after)
+    _, stick = column(sim, "stick_fraction", "drive", t_from=after)
+    assert np.mean(rigid) > 1e-3
+    assert abs(np.mean(patch)) < 0.2 * np.mean(rigid)
+    assert np.mean(stick) > 0.5
