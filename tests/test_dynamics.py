@@ -220,3 +220,21 @@ def test_a_free_rolling_tyre_reads_rigid_body_slip_but_its_patch_sticks():
     assert np.mean(rigid) > 1e-3
     assert abs(np.mean(patch)) < 0.2 * np.mean(rigid)
     assert np.mean(stick) > 0.5
+
+
+def test_energy_audit_of_an_impulsive_push_closes_at_the_force_level():
+    """A settled wheel pushed to 0.5 m/s (no moment): the push makes the patch chatter
+    (sticking points' end-of-step velocities flip from step to step at dt = 2 ms). The audit
+    books each force's work f(n+1-alpha_f) . du, so it closes to 10 % of the push's kinetic
+    energy over a 0.1 s drive (measured 4.5 %: -1.9 J/m against 43 J/m). Trapezoids of
+    end-of-step powers, as before, booked the chatter as 18 J/m of viscous dissipation and
+    missed by 54 %. (Booked by work, a dissipative force's share can dip below zero over a
+    chattering step: measured -1.0 J/m friction and -0.6 J/m Kelvin-Voigt here.)"""
+    sim = simulation("loads.moment=0.0", "loads.axle_force=0.0", "time.initial_speed=0.5",
+                     "time.settle_time=0.1", "loads.ramp_time=0.03", "time.drive_time=0.1")
+    sim.run()
+    settled = [r for r in sim.rows if r["phase"] == "settle"][-1]
+    pushed = sim.rows[-1]["external_work"] - settled["external_work"]
+    assert pushed > 40.0
+    drift = sim.rows[-1]["energy_residual"] - settled["energy_residual"]
+    assert abs(drift) < 0.1 * pushed
