@@ -56,6 +56,7 @@ benchmark: setup
 	$(PY) benchmarks/bench_default.py
 	$(PY) benchmarks/bench_linear_vs_nonlinear.py
 	$(PY) benchmarks/bench_3d_scaling.py
+	$(PY) benchmarks/bench_fast_spin.py
 
 # The speed-accuracy study (a few minutes each; drop --quick for the night-long full mode).
 study: setup
