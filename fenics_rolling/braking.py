@@ -133,9 +133,6 @@ class ImplicitBrake:
         dL_dv.destroy()
         return a, g
 
-    def destroy(self) -> None:
-        pass
-
 
 def sherman_morrison(solve, rhs, out, rank_one) -> None:
     """out = (T + a g^T)^-1 rhs, given ``solve(rhs, out)`` for T and ``rank_one`` = (a, g):

@@ -235,8 +235,7 @@ class RollingProblem:
     def scalar(self, name: str) -> float:
         """One named scalar diagnostic (``_build_scalars``). The strain energy and the viscous
         work are the model's (a linearised kind's are those of its K)."""
-        own = getattr(self.model, "scalar", None)
-        value = own(name) if own is not None else None
+        value = self.model.scalar(name)
         if value is not None:
             return value
         return compat.assemble_scalar(self._scalar_forms[name], self.comm)

@@ -110,13 +110,13 @@ class RigidBodyIntegrals:
             self.M_scalar = matrix(rho * ufl.TrialFunction(component)
                                    * ufl.TestFunction(component) * dx)
         self._work = self.M_body.createVecRight()
-        self._scalar_work = self.M_scalar.createVecRight() if gdim == 3 else None
+        if gdim == 3:
+            self._scalar_works = [self.M_scalar.createVecRight() for _ in range(3)]
 
-    def quadratic(self, A, x: fem.Function, y: fem.Function, scalar: bool = False) -> float:
-        """x^T A y (``scalar``: of functions in the one-component space)."""
-        work = self._scalar_work if scalar else self._work
-        A.mult(compat.petsc_vector(x), work)
-        return work.dot(compat.petsc_vector(y))
+    def quadratic(self, A, x: fem.Function, y: fem.Function) -> float:
+        """x^T A y."""
+        A.mult(compat.petsc_vector(x), self._work)
+        return self._work.dot(compat.petsc_vector(y))
 
     def dot(self, name: str, f: fem.Function) -> float:
         return self.vectors[name].dot(compat.petsc_vector(f))
@@ -127,8 +127,10 @@ class RigidBodyIntegrals:
         for f, dofs in zip(self._components, self.component_dofs):
             f.x.array[:] = u.x.array[dofs]
         Hu = np.array([[self.dot(f"H{i}{j}", u) for j in range(3)] for i in range(3)])
-        uu = np.array([[self.quadratic(self.M_scalar, a, b, scalar=True) for b in
-                        self._components] for a in self._components])
+        for f, work in zip(self._components, self._scalar_works):
+            self.M_scalar.mult(compat.petsc_vector(f), work)        # 3 products, not 9
+        uu = np.array([[work.dot(compat.petsc_vector(f)) for f in self._components]
+                       for work in self._scalar_works])
         return self.H0 + Hu + Hu.T + uu - self.mass * np.outer(ubar, ubar)
 
     def kinetic_energy(self, v: fem.Function) -> float:

@@ -29,10 +29,12 @@ from typing import Any, NoReturn
 
 
 class SceneError(ValueError):
-    """Invalid scene: a one-line message naming the key, the value and what is allowed."""
+    """Invalid scene: a one-line message naming the key, the value and what is allowed;
+    ``key``: the "section.key" it is about, where it is about one (``fail``)."""
 
-    def __init__(self, message: str) -> None:
+    def __init__(self, message: str, key: str | None = None) -> None:
         super().__init__(" ".join(str(message).split("\n")))
+        self.key = key
 
 
 # --------------------------------------------------------------------------------------------
@@ -54,7 +56,7 @@ def num(value: float) -> str:
 
 def fail(name: str, value: object, allowed: str) -> NoReturn:
     """Raise `SceneError` as ``name = value: allowed``."""
-    raise SceneError(f"{name} = {fmt(value)}: {allowed}")
+    raise SceneError(f"{name} = {fmt(value)}: {allowed}", key=name.split("[", 1)[0])
 
 
 #: A bound of a range (``None``: no bound).
@@ -292,8 +294,8 @@ def _parse_override(item: str, sections: Mapping[str, type]) -> tuple[str, str, 
 def noting_defaults(err: SceneError, given: set[str]) -> SceneError:
     """``err``, saying so where the key it names is not one the user gave (``given``: their
     "section.key" names): a default that conflicts with the user's other values."""
-    name = str(err).split(" = ", 1)[0].split("[", 1)[0]
-    if "." not in name or " " in name or name in given:
+    name = err.key
+    if name is None or name in given:
         return err
     return SceneError(f"{err} ({name} is the default's value, not one you set: set {name} to "
                       "change it)")

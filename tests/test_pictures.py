@@ -175,6 +175,15 @@ def test_read_fields(run_folder):
     assert state.pressure.max() > 0
 
 
+def moved_pixels(a: np.ndarray, b: np.ndarray) -> int:
+    """Pixels set in one mask with none set within one pixel in the other."""
+    def grown(m):
+        p = np.pad(m, 1)
+        return np.any([p[1 + i:p.shape[0] - 1 + i, 1 + j:p.shape[1] - 1 + j]
+                       for i in (-1, 0, 1) for j in (-1, 0, 1)], axis=0)
+    return int((a & ~grown(b)).sum() + (b & ~grown(a)).sum())
+
+
 def coloured(image: np.ndarray) -> np.ndarray:
     """Pixels that are not grey: their channels spread by more than 30."""
     rgb = image[..., :3].astype(int)
@@ -258,12 +267,13 @@ def test_animate_drive(run_folder, tmp_path):
     assert frames.shape[0] == 4 and frames.shape[1:3] == (300, 400)
     # the fixed colour range: the scalar bar's labels (dark grey pixels; the bar's colours go
     # through each frame's GIF palette) are the same in every frame; the wheel is in each.
-    # Each frame's palette moves some antialiased label pixels across the grey threshold (up
-    # to 5 % measured, where the patch turns bright); other labels would change most of them.
+    # Each frame's palette moves some antialiased glyph-edge pixels across the grey threshold
+    # (5 % of them where the patch turns bright), so a text pixel counts as moved only where
+    # the other frame has none within one pixel (measured 0; a label shifted by 3 px: 21 %)
     bar = frames[:, 30:, int(0.82 * 400):, :3].astype(int)
     text = (bar.max(axis=-1) < 180) & ~coloured(bar)
     assert text[0].sum() > 100
-    assert all((t != text[0]).sum() < 0.1 * text[0].sum() for t in text)
+    assert all(moved_pixels(t, text[0]) < 0.02 * text[0].sum() for t in text)
     assert all(coloured(f)[:, : int(0.8 * 400)].sum() > 2000 for f in frames)
     two = pictures.animate_drive(run_folder, tmp_path / "two", max_frames=2,
                                  window_size=(200, 150))
