@@ -13,8 +13,10 @@ Scaling: the coefficients differ by orders of magnitude (|K|/|M| ~ omega^2 ~ 1e8
 |C|/|M| ~ 1e5 1/s), and the Krylov basis of the unscaled companion form loses the small
 ones. The parameter scaling lambda = alpha mu, alpha = sqrt(|K|/|M|) (Fan, Lin & Van Dooren
 2004), makes the scaled K and M of equal norm; it is cheap and, for the damping ratios of a
-wheel (|C| / sqrt(|K| |M|) up to ~1e2), enough: ``PEP.Scale.SCALAR``. Diagonal (BOTH)
-scaling, which also balances the rows, can be chosen with ``-rolling_pep_pep_scale both``.
+wheel (|C| / sqrt(|K| |M|) up to ~1e2), enough: ``PEP.Scale.SCALAR`` (backward errors 1e-11
+where the unscaled solve leaves 3e-9). Diagonal scaling (``-rolling_pep_pep_scale both``)
+gained nothing on the tests' systems and rescales the unit rows of ``dirichlet_rows``: their
+x_i came out at 5e-8 |x| instead of 2e-12.
 """
 
 from __future__ import annotations
