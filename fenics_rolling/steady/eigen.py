@@ -2,7 +2,7 @@
 (lambda^2 M + lambda C + K) x = 0.
 
 Linearised about the steady state in the frame of the axle, the wheel's perturbation obeys
-M x'' + C x' + K x = 0 with x = x e^(lambda t): C holds the visco-elastic damping and the
+M x'' + C x' + K x = 0 with x(t) = x e^(lambda t): C holds the visco-elastic damping and the
 gyroscopic (Coriolis) coupling of the transport, K the stiffness, the convective terms and the
 tangent of the friction law, so that neither K nor C is symmetric and a mode can grow
 (Re lambda > 0, flutter of the contact). The few modes near a real target sigma come from
