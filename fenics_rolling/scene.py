@@ -1,7 +1,8 @@
 """Scene description of a rolling-wheel simulation: TOML file -> validated frozen dataclasses.
 
 A scene is a TOML file with the sections ``wheel``, ``mesh``, ``material``, ``bedding``,
-``friction``, ``loads``, ``time``, ``model``, ``output`` and ``solver``: one frozen dataclass each
+``friction``, ``loads``, ``time``, ``model``, ``output``, ``solver`` and ``steady`` (the steady
+rolling solver's; the transient run ignores it): one frozen dataclass each
 (`SECTIONS`), one field per key. Any key missing from a user's file takes the value of the
 embedded default scene (``fenics_rolling/scenes/default.toml``). SI units are used everywhere.
 The y axis points up, the wheel rolls in the x direction and its axle is the z axis. With
@@ -17,7 +18,10 @@ axle_force (N/m), axle_mass (kg/m), moment, braking_moment (N m/m), lateral_forc
 ramp_time (s); ``time``: dt, dt_min, settle_time, drive_time (s), integrator, rho_inf,
 settle_damping (1/s or "auto"), initial_speed (m/s); ``model``: kind, sides; ``output``: every,
 probes (m), fields; ``solver``: snes_type, linear_solver, max_iterations, force_tolerance,
-max_retries, quadrature_degree, contact_quadrature_degree. Keys without a unit are
+max_retries, quadrature_degree, contact_quadrature_degree; ``steady``: speed (m/s),
+angular_velocity (rad/s), slip_ratio, moment (N m/m), modes, continuation_steps (exactly one of
+angular_velocity, slip_ratio and moment is a number, the others "none"; naming one in a file or
+by ``--set`` makes those of them not named there "none"). Keys without a unit are
 dimensionless; each section's docstring says what its keys mean and allow.
 
 Each key is declared with its unit and what it allows by a helper of `scene_toml`, e.g.
@@ -65,7 +69,7 @@ from fenics_rolling.scene_toml import (
 
 __all__ = [
     "SceneError", "Wheel", "Mesh", "Material", "Bedding", "Friction", "Loads", "Time", "Model",
-    "Output", "Solver", "Scene", "load_scene", "scene_to_dict", "scene_to_toml",
+    "Output", "Solver", "Steady", "Scene", "load_scene", "scene_to_dict", "scene_to_toml",
 ]
 
 #: Tolerance (m) on the annulus test of the output probes.
@@ -336,10 +340,72 @@ class Solver(Section):
     contact_quadrature_degree: int = integer("-", ge=1)
 
 
+#: The keys of `Steady` that set the rolling state, one of them a number: its ``mode``.
+STEADY_MODES = ("angular_velocity", "slip_ratio", "moment")
+
+
+@dataclass(frozen=True)
+class Steady(Section):
+    """Steady (quasi-stationary) rolling and its stability: ``fenics-rolling steady`` and
+    ``fenics-rolling stability`` (``fenics_rolling.steady``); the transient run ignores them.
+    Per metre of width in 2D, totals in 3D (N m).
+
+    Exactly one of ``angular_velocity``, ``slip_ratio`` and ``moment`` is a number, the rolling
+    state's given quantity (`mode`, `value`); the other two are the string "none". Where a
+    scene file or the ``--set`` overrides name one of them, those of them not named there
+    become "none" (``--set steady.moment=1450`` replaces the default's slip ratio).
+
+    Attributes:
+        speed: The axle's speed v along +x (m/s), any finite value.
+        angular_velocity: The wheel's angular velocity omega (rad/s), any finite value, positive
+            rolling forward (clockwise with y up), or "none".
+        slip_ratio: (v - omega h)/max(|v|, |omega h|), h the centre's height above the bedding,
+            as the time series defines it (-), in (-1, 1), or "none".
+        moment: The axle moment (N m/m), any finite value; the slip is an output. Or "none".
+        modes: How many eigenpairs ``stability`` computes (-), >= 1.
+        continuation_steps: Steps of the continuation from the static solution
+            (omega = v = 0) to the requested state (-), >= 1.
+    """
+
+    one_of = STEADY_MODES
+
+    speed: float = quantity("m/s")
+    angular_velocity: float | str = quantity("rad/s", none=True)
+    slip_ratio: float | str = quantity("-", gt=-1.0, lt=1.0, none=True)
+    moment: float | str = quantity("N m/m", none=True)
+    modes: int = integer("-", ge=1)
+    continuation_steps: int = integer("-", ge=1)
+
+    def __post_init__(self) -> None:
+        validate(self)
+        numbers = [key for key in STEADY_MODES if getattr(self, key) != "none"]
+        if len(numbers) == 1:
+            return
+        keys = ", ".join(f"steady.{key}" for key in STEADY_MODES)
+        if not numbers:
+            raise SceneError(f"{' = '.join(f'steady.{key}' for key in STEADY_MODES)} = 'none': "
+                             f"give exactly one of {keys} as a number")
+        *others, last = numbers
+        too = ", ".join(f"steady.{key} = {fmt(getattr(self, key))}" for key in others)
+        fail(f"steady.{last}", getattr(self, last),
+             f"give exactly one of {keys} ({too} {'is' if len(others) == 1 else 'are'} given too)")
+
+    @property
+    def mode(self) -> str:
+        """Which key sets the rolling state: "angular_velocity", "slip_ratio" or "moment"."""
+        return next(key for key in STEADY_MODES if getattr(self, key) != "none")
+
+    @property
+    def value(self) -> float:
+        """The value of the `mode` key (rad/s, -, or N m/m)."""
+        return float(getattr(self, self.mode))
+
+
 #: Section name (its TOML table: the class name in lower case) -> dataclass, in file order.
 SECTIONS: dict[str, type] = {
     cls.__name__.lower(): cls
-    for cls in (Wheel, Mesh, Material, Bedding, Friction, Loads, Time, Model, Output, Solver)
+    for cls in (Wheel, Mesh, Material, Bedding, Friction, Loads, Time, Model, Output, Solver,
+                Steady)
 }
 
 
@@ -358,6 +424,7 @@ class Scene:
         model: Model selection.
         output: Output settings.
         solver: Solver settings.
+        steady: Steady rolling (``fenics-rolling steady`` and ``stability``).
     """
 
     wheel: Wheel
@@ -370,6 +437,7 @@ class Scene:
     model: Model
     output: Output
     solver: Solver
+    steady: Steady
 
     def __post_init__(self) -> None:
         for name, cls in SECTIONS.items():

@@ -2,9 +2,9 @@
 reading and writing TOML.
 
 `fenics_rolling.scene` declares the sections with the helpers here, one per kind of key:
-``quantity(unit, gt=, ge=, lt=, le=)`` (a finite float; ints are accepted and converted, bools
-are not), ``integer(unit, ge=, choices=)``, ``choice(choices)``, ``flag()`` and ``points(unit)``
-(a list of [x, y] pairs). Each stores the unit in the field's ``metadata["unit"]`` (written by
+``quantity(unit, gt=, ge=, lt=, le=, auto=, none=)`` (a finite float; ints are accepted and
+converted, bools are not; optionally the string "auto" or "none" too), ``integer(unit, ge=,
+choices=)``, ``choice(choices)``, ``flag()`` and ``points(unit)`` (a list of [x, y] pairs). Each stores the unit in the field's ``metadata["unit"]`` (written by
 `scene_to_toml` as a comment) and its check in ``metadata["check"]``; `validate` applies them.
 A failed check raises `SceneError` as ``section.key = value: what is allowed``.
 
@@ -123,16 +123,18 @@ def _declare(unit: str, check: Check) -> Any:
 
 
 def quantity(unit: str, *, gt: Bound = None, ge: Bound = None, lt: Bound = None,
-             le: Bound = None, auto: bool = False) -> Any:
+             le: Bound = None, auto: bool = False, none: bool = False) -> Any:
     """A float key in ``unit`` within the given bounds (none: any finite value). Ints are
     accepted and converted; bools, other types and non-finite values are not. With ``auto``
-    the string "auto" is accepted too (the section resolves it from other keys)."""
+    the string "auto" is accepted too (the section resolves it from other keys); with ``none``
+    the string "none" (the key is not used: one of a section's ``one_of`` keys)."""
+    word = "auto" if auto else "none" if none else None
 
     def check(name: str, value: Any) -> float | str:
-        if auto and value == "auto":
+        if word is not None and value == word:
             return value
-        if auto and isinstance(value, str):
-            fail(name, value, "must be 'auto' or a number")
+        if word is not None and isinstance(value, str):
+            fail(name, value, f"must be '{word}' or a number")
         result = _to_float(name, value)
         _check_range(name, result, gt, ge, lt, le)
         return result
@@ -211,7 +213,14 @@ def validate(section: Any, *keys: str) -> None:
 class Section:
     """Base of a scene section, a frozen dataclass of declared keys named after its TOML table
     (``Wheel``: ``[wheel]``). Building one checks each key by its declaration (`validate`); a
-    section with checks across its keys overrides ``__post_init__`` to add them."""
+    section with checks across its keys overrides ``__post_init__`` to add them.
+
+    ``one_of``: keys that are alternatives, exactly one of them a number and the others "none"
+    (checked by the section). Where the scene file (or the tables given) or the ``--set``
+    overrides name any of them, `read_sections` sets those of them that they do not name to
+    "none": ``--set steady.moment=1450`` replaces the default's ``steady.slip_ratio``."""
+
+    one_of: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         validate(self)
@@ -310,19 +319,27 @@ def read_sections(
     """The validated section objects ``{name: sections[name](**table)}`` of the embedded default
     scene updated by the file ``path`` (or the tables ``data``, e.g. a run.json's resolved
     scene) and then by the ``--set`` strings ``overrides``, as
-    `fenics_rolling.scene.load_scene` describes, and the "section.key" names the user gave."""
+    `fenics_rolling.scene.load_scene` describes, and the "section.key" names the user gave.
+    Where the file or the overrides name any of a section's ``one_of`` keys, the others of them
+    become "none" first (`Section`)."""
     if isinstance(overrides, str):
         raise TypeError("overrides must be a sequence of strings, not a single string")
     user: dict[str, Any] = dict(data or {}) if path is None else _read_toml(Path(path))
     _check_structure(user, sections)
-    user = {section: dict(table) for section, table in user.items()}
+    # two layers on the default: the file (or data), then all the --set overrides together
+    layers = [{section: dict(table) for section, table in user.items()}, {}]
     for item in overrides:
         section, key, value = _parse_override(item, sections)
-        user.setdefault(section, {})[key] = value
+        layers[1].setdefault(section, {})[key] = value
     data = _default_data(sections)
-    for section, table in user.items():
-        data[section].update(table)
-    given = {f"{section}.{key}" for section, table in user.items() for key in table}
+    for layer in layers:
+        for section, table in layer.items():
+            one_of = getattr(sections[section], "one_of", ())
+            if any(key in table for key in one_of):
+                data[section].update(dict.fromkeys(one_of, "none"))
+            data[section].update(table)
+    given = {f"{section}.{key}" for layer in layers for section, table in layer.items()
+             for key in table}
     built = {}
     for name, cls in sections.items():
         table = data[name]
