@@ -18,11 +18,13 @@ node of the new run's mesh by its coordinates (a k-d tree, to 1e-9 of the wheel'
 dof numbering of a distributed mesh depends on its partition, the coordinates do not, so a
 checkpoint resumes on any number of processes. ``restore`` puts it into a new ``Simulation`` of
 the same scene and mesh; a checkpoint of another scene (a key other than ``RESUMABLE``) or
-another mesh is refused with one line (``CheckpointError``).
+another mesh is refused with one line (``CheckpointError``). A checkpoint's scene lacking keys
+(one written before the ``[steady]`` section) is compared on the keys it has.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import pathlib
 
@@ -30,13 +32,15 @@ import numpy as np
 from mpi4py import MPI
 from scipy.spatial import cKDTree
 
-from fenics_rolling.scene import scene_to_dict
+from fenics_rolling.scene import Steady, scene_to_dict
 
 FILE = "checkpoint.npz"
-#: The scene keys a resumed run may change: how long it runs, its steps and solver, its output.
+#: The scene keys a resumed run may change: how long it runs, its steps and solver, its output,
+#: and the steady solver's keys (the transient run ignores them).
 RESUMABLE = ("time.drive_time", "time.dt", "time.dt_min", "output.every", "output.fields",
              "output.checkpoint_every", "solver.max_iterations", "solver.max_retries",
-             "solver.force_tolerance", "solver.snes_type", "solver.linear_solver")
+             "solver.force_tolerance", "solver.snes_type", "solver.linear_solver") + tuple(
+                 f"steady.{f.name}" for f in dataclasses.fields(Steady))
 FIELDS = ("u_n", "v_n", "a_n", "u_force", "v_force", "du")
 
 
