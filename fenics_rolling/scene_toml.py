@@ -4,8 +4,9 @@ reading and writing TOML.
 `fenics_rolling.scene` declares the sections with the helpers here, one per kind of key:
 ``quantity(unit, gt=, ge=, lt=, le=, auto=, none=)`` (a finite float; ints are accepted and
 converted, bools are not; optionally the string "auto" or "none" too), ``integer(unit, ge=,
-choices=)``, ``choice(choices)``, ``flag()`` and ``points(unit)`` (a list of [x, y] pairs). Each stores the unit in the field's ``metadata["unit"]`` (written by
-`scene_to_toml` as a comment) and its check in ``metadata["check"]``; `validate` applies them.
+choices=)``, ``choice(choices)``, ``flag()`` and ``points(unit)`` (a list of [x, y] pairs).
+Each stores the unit in the field's ``metadata["unit"]`` (written by `scene_to_toml` as a
+comment) and its check in ``metadata["check"]``; `validate` applies them.
 A failed check raises `SceneError` as ``section.key = value: what is allowed``.
 
 `read_sections` reads a scene file onto the embedded default scene and applies ``--set``
