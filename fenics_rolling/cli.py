@@ -1,11 +1,17 @@
-"""Command line: ``fenics-rolling run|check|compare|plot``.
+"""Command line: ``fenics-rolling run|check|compare|plot|steady|stability``.
 
     fenics-rolling run [SCENE.toml] [--out DIR] [--set section.key=value ...] [--force]
                        [PETSc options, e.g. -rolling_snes_monitor]
     fenics-rolling run --resume DIR [--set time.drive_time=...]
+    fenics-rolling steady [SCENE.toml] [--out DIR] [--set steady.moment=...] [--force]
+    fenics-rolling stability [SCENE.toml] [--out DIR] [--set steady.modes=...] [--force]
     fenics-rolling check SCENE.toml [--set ...]
     fenics-rolling compare DIR [DIR ...] --out FOLDER [--force]
     fenics-rolling plot DIR [--exaggeration F] [--no-pictures]
+
+``steady`` solves for the steady rolling state of the scene's ``[steady]`` section and
+``stability`` for its eigenpairs (``fenics_rolling.steady.commands``); both take ``--quiet`` and
+PETSc options as ``run`` does.
 
 Exit status: 0 completed, 2 bad input (one line on stderr, no traceback), 3 diverged,
 130 interrupted (Ctrl-C / SIGTERM). Works under ``mpirun -n N``; only rank 0 prints.
@@ -46,6 +52,17 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--resume", metavar="DIR", default=None,
                      help="continue the run in DIR from its checkpoint, in place (--set may "
                           "change time.drive_time, time.dt, solver and output keys)")
+    for command, what in (("steady", "solve for the steady rolling state of [steady]"),
+                          ("stability", "the eigenpairs of the steady rolling state")):
+        steady = sub.add_parser(command, help=f"{what} (the embedded default without SCENE)")
+        steady.add_argument("scene", nargs="?", help="scene TOML file")
+        steady.add_argument("--out", default=None,
+                            help=f"output folder (default: results/<scene name>-{command})")
+        steady.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                            help="override one scene value (repeatable)")
+        steady.add_argument("--force", action="store_true",
+                            help="overwrite an existing output folder")
+        steady.add_argument("--quiet", action="store_true", help="no progress lines")
     check = sub.add_parser("check", help="validate a scene and print it resolved")
     check.add_argument("scene", nargs="?", help="scene TOML file")
     check.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
@@ -167,14 +184,23 @@ def main(argv: list[str] | None = None) -> int:
     import petsc4py
 
     petsc4py.init([sys.argv[0]] + petsc_args)
+    name = os.path.splitext(os.path.basename(args.scene))[0] if args.scene else "default"
+    source = args.scene or "<embedded default>"
+    if args.command in ("steady", "stability"):
+        # imported here: the steady solver is not needed to parse a command line or a scene
+        from fenics_rolling.steady import commands
+
+        out = args.out or os.path.join("results", f"{name}-{args.command}")
+        command = commands.steady if args.command == "steady" else commands.stability
+        return command(scene, out, force=args.force, progress=not args.quiet,
+                       scene_source=source)
     from fenics_rolling import runner
 
     if resume is not None:
         return runner.resume(resume, args.set, progress=not args.quiet)
-    name = os.path.splitext(os.path.basename(args.scene))[0] if args.scene else "default"
     out = args.out or os.path.join("results", name)
     return runner.run(scene, out, force=args.force, progress=not args.quiet,
-                      scene_source=args.scene or "<embedded default>")
+                      scene_source=source)
 
 
 def entry_point() -> None:

@@ -1,5 +1,6 @@
 """The command line: bad input, refusing to overwrite, diverged and interrupted runs, and
-serial = mpirun -n 2. These tests start the CLI as subprocesses (serial pytest only)."""
+serial = mpirun -n 2. These tests start the CLI as subprocesses (serial pytest only); the hand-over
+of ``steady`` and ``stability`` to their solver is checked in-process, with a stand-in for it."""
 
 import csv
 import json
@@ -7,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+import types
 import xml.etree.ElementTree as ET
 
 import h5py
@@ -15,7 +17,8 @@ import pytest
 from mpi4py import MPI
 
 from conftest import COARSE, SUBPROCESS_ENV
-from fenics_rolling.scene import MODEL_KINDS
+from fenics_rolling import cli as cli_module
+from fenics_rolling.scene import MODEL_KINDS, load_scene
 
 pytestmark = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own processes")
 
@@ -126,6 +129,63 @@ def test_bad_command_line_is_one_line_exit_2(tmp_path, args, word):
     assert result.returncode == 2
     assert "Traceback" not in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1 and word in result.stderr
+
+
+@pytest.mark.parametrize("command", ["steady", "stability"])
+@pytest.mark.parametrize("args, word", [
+    (["--set", "steady.modes=0"], "steady.modes = 0: must be >= 1"),
+    (["--set", "steady.moment=1450", "--set", "steady.slip_ratio=0.002"],
+     "steady.moment = 1450.0: give exactly one of steady.angular_velocity, steady.slip_ratio, "
+     "steady.moment (steady.slip_ratio = 0.002 is given too)"),
+    (["--set", "steady.slip_ratio=1.5"], "steady.slip_ratio = 1.5: must be in (-1, 1)"),
+    (["--set", "steady.speed=fast"], "steady.speed = 'fast': must be a number"),
+    (["--frobnicate"], "frobnicate"),
+])
+def test_steady_commands_bad_input_is_one_line_exit_2(tmp_path, command, args, word):
+    """Refused before the steady solver is imported: these need none."""
+    result = cli(command, *args, "--out", str(tmp_path / "out"), "-rolling_snes_monitor")
+    assert result.returncode == 2
+    assert "Traceback" not in result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("fenics-rolling: ") and word in lines[0], \
+        result.stderr
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("command", ["steady", "stability"])
+def test_steady_commands_hand_the_scene_to_the_solver(tmp_path, monkeypatch, command):
+    """``steady`` and ``stability`` load the scene, initialise PETSc with the PETSc options and
+    return what ``fenics_rolling.steady.commands`` returns (a stand-in here)."""
+    calls, petsc = [], []
+
+    def stand_in(name):
+        def command_function(scene, out, **kw):
+            calls.append((name, scene, out, kw))
+            return 7
+        return command_function
+
+    commands = types.SimpleNamespace(steady=stand_in("steady"), stability=stand_in("stability"))
+    monkeypatch.setitem(sys.modules, "fenics_rolling.steady",
+                        types.SimpleNamespace(commands=commands))
+    monkeypatch.setitem(sys.modules, "fenics_rolling.steady.commands", commands)
+    import petsc4py
+
+    monkeypatch.setattr(petsc4py, "init", lambda args: petsc.append(args))
+    monkeypatch.chdir(tmp_path)
+    assert cli_module.main([command, "--set", "steady.moment=1450", "-rolling_snes_rtol",
+                            "1e-9"]) == 7
+    name, scene, out, kw = calls.pop()
+    assert (name, out) == (command, f"results/default-{command}")
+    assert scene == load_scene(None, ["steady.moment=1450"]) and scene.steady.mode == "moment"
+    assert kw == {"force": False, "progress": True, "scene_source": "<embedded default>"}
+    assert petsc.pop()[1:] == ["-rolling_snes_rtol", "1e-9"]
+    (tmp_path / "mine.toml").write_text("[steady]\nangular_velocity = 3.0\n")
+    assert cli_module.main([command, "mine.toml", "--out", "there", "--force", "--quiet"]) == 7
+    name, scene, out, kw = calls.pop()
+    assert (out, scene.steady.mode) == ("there", "angular_velocity")
+    assert kw == {"force": True, "progress": False, "scene_source": "mine.toml"}
+    assert cli_module.main([command, "--out", "there", "mine.toml"]) == 7
+    assert calls.pop()[2] == "there" and not (tmp_path / "results").exists()
 
 
 def test_check_prints_the_resolved_scene():
