@@ -1,0 +1,151 @@
+"""The weak form (5) in the frame of the axle: material flowing through a mesh that does not turn.
+
+The frame translates with the axle at the speed v e_1 and does not rotate; the mesh is the
+reference annulus, centred at c, fixed in it. A material point that sits at Y = X - c at t = 0
+is at R(Omega t) Y later, so the motion is x = v t e_1 + c + Y + u(Y, t) with u the displacement
+of whichever particle is at Y (an Eulerian description of the rotation, Lagrangian of the
+deformation). With w = (-Y_2, Y_1) and the derivative along the rotation D f = (Grad f) w
+(div w = 0 and w . n = 0 on both circles, so D moves between factors by parts):
+
+- particle velocity  V = v e_1 + u_t + Omega F w,   F w = w + D u;
+- acceleration       a = u_tt + 2 Omega D u_t + Omega^2 D(D u) - Omega^2 Y;
+- inertia, weakly (the gyroscopic term in its skew form, skew on any mesh; DD u by parts):
+  int rho u_tt . du + Omega int rho [(D u_t) . du - u_t . D du] - Omega^2 int rho D u . D du
+  - Omega^2 int rho Y . du  (and the same on the hub for the axle mass);
+- Kelvin-Voigt on the Green strain rate, E' = sym(F^T Grad(u_t + Omega F w)); Grad(D u) holds
+  second derivatives of u, so the derivative along the rotation is carried as a second field
+  Z = D u (an L2 projection, int E (Z - D u) . dz = 0, E Young's modulus for the scale) and
+  E' = sym(F^T (Grad u_t + Omega (A + Grad Z))), A = Grad w;
+- the bedding and the arctan friction of Eq. (9) with the slip s = e_1 . V of the tread point
+  against the support (the transient model's ``contact_traction``, given the velocity V), the
+  axle loads on the hub (``loads.hub_traction``), gravity: the transient model's own terms.
+
+Steady rolling is u_t = u_tt = 0: then only the centrifugal term and D are new. The time
+derivatives are kept (as Functions that are zero in the steady state) so that the same residual
+differentiates into the matrices of the linearised motion: K = dR/du, C = dR/du_t, M = dR/du_tt
+(``stability``). The unknown is the mixed function (u, Z) of ``space``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import ufl
+from dolfinx import fem
+
+from fenics_rolling.physics import contact, forms, kinematics, loads, materials
+
+
+#: factor on the streamline upwinding of the friction (0: Galerkin)
+UPWIND = 1.0
+
+
+def mixed_space(msh, degree: int) -> fem.FunctionSpace:
+    """(u, Z): two vector Lagrange fields of the mesh's degree."""
+    el = ufl.VectorElement("Lagrange", msh.ufl_cell(), degree)
+    return fem.FunctionSpace(msh, ufl.MixedElement([el, el]))
+
+
+class SteadyForms:
+    """The residual of the axle-frame motion and its derivatives, on a ``RollingProblem``'s mesh
+    (its parameters, measures, loads and boundary terms); Omega and v are fem.Constants."""
+
+    def __init__(self, problem):
+        self.problem = problem
+        msh, c, m = problem.msh, problem.params, problem.measures
+        gdim = self.gdim = problem.gdim
+        self.W = mixed_space(msh, problem.scene.mesh.degree)
+        self.x = fem.Function(self.W, name="steady_state")
+        self.x_t = fem.Function(self.W)      # (u_t, -): zero at a steady state
+        self.x_tt = fem.Function(self.W)     # (u_tt, -)
+        self.omega = fem.Constant(msh, np.float64(0.0))   # counter-clockwise (y up)
+        self.speed = fem.Constant(msh, np.float64(0.0))
+        u, z = ufl.split(self.x)
+        ut, _ = ufl.split(self.x_t)
+        utt, _ = ufl.split(self.x_tt)
+        du, dz = ufl.TestFunctions(self.W)
+        X = ufl.SpatialCoordinate(msh)
+        Y = X - c.centre
+        w = ufl.as_vector((-Y[1], Y[0]) + (0.0,) * (gdim - 2))
+        A = ufl.grad(w)
+        D = lambda f: ufl.grad(f) * w  # noqa: E731
+        Om, rho = self.omega, c.density
+        e1 = ufl.unit_vector(0, gdim)
+        self.u, self.velocity = u, self.speed * e1 + ut + Om * (w + D(u))
+        self.rotation_velocity = Om * (w + D(u))
+        dx, ds_hub = m.dx, m.ds_hub
+
+        def inertia(density, measure):
+            return density * (ufl.inner(utt, du)
+                              + Om * (ufl.inner(D(ut), du) - ufl.inner(ut, D(du)))
+                              - Om**2 * ufl.inner(D(u), D(du)) - Om**2 * ufl.inner(Y, du)) * measure
+
+        F = kinematics.deformation_gradient(u)
+        E_rate = ufl.sym(F.T * (ufl.grad(ut) + Om * (A + ufl.grad(z))))
+        self.viscous_stress = materials.kelvin_voigt_stress(E_rate, c.lame_lambda, c.lame_mu,
+                                                            c.retardation_time)
+        self.strain_rate = E_rate
+        young = problem.scene.material.young_modulus
+        _, hub = problem.boundary_terms(u, self.velocity, du)
+        traction = forms.contact_traction(X, u, self.velocity, c.level, c.modulus,
+                                          c.friction_coefficient, c.regularisation_velocity,
+                                          problem.scene.friction.law, problem.support_factor(u))
+        # streamline upwinding of the friction along the tread: the test function shifted
+        # upstream by half an element's transit time, tau = h / (2 |Omega| R)
+        self.upwind = fem.Constant(msh, np.float64(UPWIND))
+        h = problem.scene.mesh.tread_size
+        speed_t = abs(Om) * problem.scene.wheel.outer_radius + 1e-12
+        tau = self.upwind * h / (2.0 * speed_t)
+        bedding = -(traction[1] * du[1] + traction[0] * (du[0] + tau * Om * D(du)[0])) * m.ds_tread
+        # its power on the particle velocity V (D V from Z: D V = Omega (D w + D Z))
+        self.upwind_power = -(traction[0] * tau * Om * Om * (-Y[0] + D(z)[0])) * m.ds_tread
+        self.residual = (inertia(rho, dx) + inertia(c.line_mass, ds_hub)
+                         + forms.delta_W_int(u, du, c.lame_lambda, c.lame_mu, dx)
+                         + ufl.inner(F * self.viscous_stress, ufl.grad(du)) * dx
+                         + forms.delta_W_grav(rho, problem.loads.gravity, du, dx, c.line_mass,
+                                              ds_hub)
+                         + bedding + hub
+                         + young * ufl.inner(z - D(u), dz) * dx)
+        trial = ufl.TrialFunction(self.W)
+        self.jacobian = ufl.derivative(self.residual, self.x, trial)
+        # the residual's derivatives with respect to the two axle unknowns F_Z and M
+        N = ufl.FacetNormal(msh)
+        self.d_axle_force = -ufl.inner(e1, du) / c.hub_length * ds_hub
+        self.d_moment = -ufl.inner(loads.moment_traction(N, u, c.hub_area), du) * ds_hub
+
+    def damping_form(self):
+        """C = dR/du_t (Kelvin-Voigt, the friction dashpot, the gyroscopic G)."""
+        return ufl.derivative(self.residual, self.x_t, ufl.TrialFunction(self.W))
+
+    def mass_form(self):
+        """M = dR/du_tt."""
+        return ufl.derivative(self.residual, self.x_tt, ufl.TrialFunction(self.W))
+
+    def power_forms(self) -> dict:
+        """The scalar measures of a steady state: the powers (W/m) of the viscous dissipation
+        int S_v : E', of the elastic stress int S : E' (zero in the continuum, a steady state
+        stores no energy: the discretisation's error), of friction int -p_t s and of the
+        bedding on the wheel int p_n V_y (zero for a conservative bedding); the contact forces
+        F_N, F_T and the patch's measures (the transient model's definitions, ``problem``),
+        with the exact particle velocity V."""
+        p, m, c = self.problem, self.problem.measures, self.problem.params
+        X = ufl.SpatialCoordinate(p.msh)
+        traction = forms.contact_traction(X, self.u, self.velocity, c.level, c.modulus,
+                                          c.friction_coefficient, c.regularisation_velocity,
+                                          p.scene.friction.law, p.support_factor(self.u))
+        S = materials.svk_stress(kinematics.green_strain(self.u), c.lame_lambda, c.lame_mu)
+        y = X[1] + self.u[1]
+        slip = self.velocity[0]
+        hub = loads.hub_traction(ufl.FacetNormal(p.msh), self.u, c.hub_length, c.hub_area,
+                                 p.loads)
+        return {"upwind_power": self.upwind_power,
+                "axle_power": ufl.inner(hub, self.velocity) * m.ds_hub,
+                "viscous_power": ufl.inner(self.viscous_stress, self.strain_rate) * m.dx,
+                "elastic_power": ufl.inner(S, self.strain_rate) * m.dx,
+                "friction_power": forms.friction_power(traction, self.velocity) * m.ds_tread,
+                "bedding_power": traction[1] * self.velocity[1] * m.ds_tread,
+                "normal_force": traction[1] * m.ds_tread,
+                "tangential_force": traction[0] * m.ds_tread,
+                "pressure_slip": traction[1] * slip * m.ds_tread,
+                "contact_length": contact.in_contact(y, c.level) * m.ds_tread,
+                "stick_length": contact.sticking(y, c.level, slip, c.stick_velocity)
+                * m.ds_tread}

@@ -1,0 +1,261 @@
+"""Steady rolling: the state with u_t = 0 in the frame of the axle (``steady.forms``).
+
+Unknowns: the mixed field (u, Z) and the two axle loads that hold the wheel in the frame, the
+longitudinal force F_Z and the moment M. The steady problem is invariant under two motions that
+change nothing physical: a horizontal shift of the wheel (the bedding is the same everywhere) and
+a rotation of the labels of the material (the annulus is homogeneous: the null vector F w). Two
+gauge conditions fix them: the horizontal displacement of the topmost and the bottommost hub
+node is zero (the axle stays at the frame's origin, and the hub's mean rotation is zero); F_Z
+and M are their multipliers. So with the slip as input (v and Omega given) F_Z and M are
+outputs: F_Z = -F_T is the axle force a steady state needs, M the moment that drives it. With
+the moment as input, Omega is found by a secant on M(Omega); with the slip ratio as input, by a
+secant on the ratio.
+
+Newton on the bordered system [[J, B], [C^T, 0]] (B = dR/d(F_Z, M), C the two gauge rows): J is
+singular (at Omega = 0 the horizontal shift is free), so the gauge rows are added to it as a
+penalty, J + p C C^T (the augmented Lagrangian: it leaves the solution unchanged, since C^T dx
+is prescribed), which is factorised once per iteration (MUMPS) and solved for the residual and
+the two columns of B; a 2 x 2 Schur system gives the loads' updates.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from fenics_rolling import compat, geometry
+from fenics_rolling.physics.contact import rigid_winkler_half_width
+from fenics_rolling.steady.forms import SteadyForms
+
+#: Load factors of the static solve that starts every continuation (Omega = v = 0).
+LOAD_STEPS = (0.25, 0.5, 1.0)
+
+
+class SteadyDiverged(RuntimeError):
+    """Newton did not converge at a continuation point."""
+
+
+class SteadySolver:
+    """Steady rolling states of one scene (2D), reached by continuation from the static one."""
+
+    def __init__(self, scene, comm: MPI.Comm = MPI.COMM_WORLD):
+        from fenics_rolling.models import create_problem
+
+        if scene.mesh.dim != 2:
+            raise ValueError("mesh.dim = 3: the steady solver is 2D only (plane strain)")
+        # the gap is a transient's initial condition; a steady wheel rests on the bedding
+        self.scene = dataclasses.replace(scene, wheel=dataclasses.replace(scene.wheel,
+                                                                          initial_gap=0.0))
+        self.comm = comm
+        self.problem = p = create_problem(self.scene, comm)
+        self.forms = f = SteadyForms(p)
+        self._residual = compat.create_form(f.residual)
+        self._jacobian = compat.create_form(f.jacobian)
+        self._d_moment = compat.create_form(f.d_moment)
+        self.A = compat.create_matrix(self._jacobian)
+        self.b = compat.assemble_vector_new(self._residual)
+        self.B_force = compat.assemble_vector_new(compat.create_form(f.d_axle_force))
+        self.B_moment = self.b.duplicate()
+        self.ksp = PETSc.KSP().create(comm)
+        self.ksp.setOptionsPrefix("rolling_steady_")
+        self.ksp.setType("preonly")
+        self.ksp.getPC().setType("lu")
+        self.ksp.getPC().setFactorSolverType("mumps")
+        self.ksp.setFromOptions()
+        self._velocity = compat.expression(f.velocity, p.V)
+        self._powers = {k: compat.create_form(v) for k, v in f.power_forms().items()}
+        self.axle_force = 0.0
+        self.moment = 0.0
+        self.iterations = 0
+        self._find_gauge_dofs()
+        R = self.scene.wheel.outer_radius
+        self.penalty = self.scene.material.young_modulus * R
+        self.tolerance = self.scene.solver.force_tolerance * p.force_scale
+
+    # -- gauge ---------------------------------------------------------------------------------
+    def _find_gauge_dofs(self) -> None:
+        """The x-dofs of the topmost and bottommost hub nodes: (owning rank, global index)."""
+        W, msh = self.forms.W, self.problem.msh
+        sub = W.sub(0).sub(0)
+        Vx, _ = sub.collapse()
+        facets = self.problem.wheel.facet_tags.find(geometry.HUB)
+        dofs, dofs_x = compat.locate_dofs_sub(sub, Vx, msh.topology.dim - 1, facets)
+        y = Vx.tabulate_dof_coordinates()[dofs_x, 1]
+        owned = W.dofmap.index_map.size_local
+        start = W.dofmap.index_map.local_range[0]
+        mask = dofs < owned
+        self.gauge = []
+        for sign in (1.0, -1.0):
+            best = float(np.max(sign * y[mask])) if mask.any() else -np.inf
+            value, rank = self.comm.allreduce((best, self.comm.rank), op=MPI.MAXLOC)
+            local = int(dofs[mask][np.argmax(sign * y[mask])]) if rank == self.comm.rank else -1
+            self.gauge.append((rank, start + local if local >= 0 else -1, local))
+
+    def _gauge_values(self, vec: PETSc.Vec) -> np.ndarray:
+        """C^T v: the two gauge entries of a vector, on every rank."""
+        values = np.zeros(2)
+        for i, (rank, _, local) in enumerate(self.gauge):
+            if rank == self.comm.rank:
+                values[i] = vec.array_r[local]
+        return self.comm.allreduce(values, op=MPI.SUM)
+
+    def _add_gauge(self, vec: PETSc.Vec, values) -> None:
+        for (rank, _, local), value in zip(self.gauge, values):
+            if rank == self.comm.rank:
+                vec.array[local] += value
+
+    # -- one state -------------------------------------------------------------------------------
+    def _set_loads(self, factor: float = 1.0) -> None:
+        ld = self.scene.loads
+        self.problem.loads.set(factor * ld.axle_load, self.axle_force, self.moment,
+                               factor * ld.gravity)
+
+    def _assemble_residual(self) -> float:
+        """R + p C C^T x into b; returns |R| (with the gauge's violation)."""
+        self._set_loads(self._factor)
+        compat.assemble_vector_into(self.b, self._residual)
+        x = compat.petsc_vector(self.forms.x)
+        gauge = self._gauge_values(x)
+        norm = math.sqrt(self.b.norm() ** 2 + (self.penalty * np.linalg.norm(gauge)) ** 2)
+        self._add_gauge(self.b, self.penalty * gauge)
+        return norm
+
+    def newton(self, factor: float = 1.0) -> int:
+        """Newton on (u, Z, F_Z, M) at the current Omega, v; returns the iterations."""
+        self._factor = factor
+        x = compat.petsc_vector(self.forms.x)
+        norm = self._assemble_residual()
+        maxit = self.scene.solver.max_iterations
+        y, Y_f, Y_m, dx = (self.b.duplicate() for _ in range(4))
+        for it in range(maxit + 1):
+            if norm <= self.tolerance:
+                self.iterations += it
+                return it
+            if it == maxit:
+                break
+            compat.assemble_matrix_into(self.A, self._jacobian)
+            for rank, glob, _ in self.gauge:
+                if rank == self.comm.rank:
+                    self.A.setValue(glob, glob, self.penalty, addv=PETSc.InsertMode.ADD_VALUES)
+            self.A.assemble()
+            compat.assemble_vector_into(self.B_moment, self._d_moment)
+            self.ksp.setOperators(self.A)
+            self.b.scale(-1.0)
+            self.ksp.solve(self.b, y)
+            self.ksp.solve(self.B_force, Y_f)
+            self.ksp.solve(self.B_moment, Y_m)
+            schur = np.column_stack([self._gauge_values(Y_f), self._gauge_values(Y_m)])
+            d_load = np.linalg.solve(schur, self._gauge_values(y) + self._gauge_values(x))
+            dx.array[:] = y.array - d_load[0] * Y_f.array - d_load[1] * Y_m.array
+            x0, loads0 = x.copy(), (self.axle_force, self.moment)
+            step = 1.0
+            for _ in range(8):      # backtracking on |R|: the bedding's kink can overshoot
+                x.array[:] = x0.array + step * dx.array
+                x.ghostUpdate(PETSc.InsertMode.INSERT, PETSc.ScatterMode.FORWARD)
+                self.axle_force = loads0[0] + step * d_load[0]
+                self.moment = loads0[1] + step * d_load[1]
+                trial = self._assemble_residual()
+                if trial < (1.0 - 1e-4 * step) * norm or norm <= 10.0 * self.tolerance:
+                    break
+                step *= 0.5
+            norm = trial
+        raise SteadyDiverged(f"steady: Newton did not converge in {maxit} iterations at "
+                             f"Omega = {float(self.forms.omega.value):.6g} rad/s, "
+                             f"v = {float(self.forms.speed.value):.6g} m/s (|R| = {norm:.3g}, "
+                             f"tolerance {self.tolerance:.3g})")
+
+    # -- continuation ----------------------------------------------------------------------------
+    def static(self) -> None:
+        """The wheel at rest on the bedding under its weight and F_G (Omega = v = 0), from a
+        rigid cylinder's sink, in ``LOAD_STEPS``."""
+        sc, p = self.scene, self.problem
+        self.forms.omega.value, self.forms.speed.value = 0.0, 0.0
+        self.axle_force = self.moment = 0.0
+        u = self.forms.x.x.array
+        u[:] = 0.0
+        V0, dofs = self.forms.W.sub(0).sub(1).collapse()
+        for factor in LOAD_STEPS:
+            if self.forms.x.x.array.any():
+                self.newton(factor)
+                continue
+            a = rigid_winkler_half_width(factor * p.weight, sc.wheel.outer_radius,
+                                         sc.bedding.modulus)
+            u[np.asarray(dofs)] = -0.5 * a * a / sc.wheel.outer_radius
+            self.newton(factor)
+
+    def go_to(self, omega: float, speed: float, steps: int) -> None:
+        """Continue from the current state to (Omega, v) in ``steps`` equal steps."""
+        om0, v0 = float(self.forms.omega.value), float(self.forms.speed.value)
+        for k in range(1, steps + 1):
+            s = k / steps
+            self.forms.omega.value = om0 + s * (omega - om0)
+            self.forms.speed.value = v0 + s * (speed - v0)
+            self.newton()
+
+    def at(self, omega: float, speed: float) -> None:
+        """The steady state at (Omega, v) from the current one: a continuation that halves
+        its step where Newton fails (up to 1/64 of the way)."""
+        om0, v0 = float(self.forms.omega.value), float(self.forms.speed.value)
+        saved = (self.forms.x.x.array.copy(), self.axle_force, self.moment)
+        s, step = 0.0, 1.0
+        while s < 1.0:
+            t = min(1.0, s + step)
+            self.forms.omega.value = om0 + t * (omega - om0)
+            self.forms.speed.value = v0 + t * (speed - v0)
+            try:
+                self.newton()
+            except SteadyDiverged:
+                if step < 1.0 / 64:
+                    raise
+                self.forms.x.x.array[:], self.axle_force, self.moment = saved
+                step *= 0.5
+                continue
+            saved = (self.forms.x.x.array.copy(), self.axle_force, self.moment)
+            s = t
+
+    # -- measures --------------------------------------------------------------------------------
+    def update_fields(self) -> None:
+        """The displacement and the particle velocity (ground frame) into the problem's
+        u_force, v_force, where its diagnostics (forces, patch rows, rigid body) read them."""
+        p = self.problem
+        V0, dofs = self.forms.W.sub(0).collapse()
+        u0 = compat.fem.Function(V0)
+        u0.x.array[:] = self.forms.x.x.array[np.asarray(dofs)]
+        p.u_force.interpolate(u0)
+        p.v_force.interpolate(self._velocity)
+        p.u_n.x.array[:] = p.u_force.x.array
+        p.v_n.x.array[:] = p.v_force.x.array
+        p.du.x.array[:] = 0.0
+        self._set_loads()
+
+    def summary(self) -> dict:
+        """The steady state's measures (the time series' definitions; SI units, per metre)."""
+        p, sc = self.problem, self.scene
+        self.update_fields()
+        body = p.body.motion(p.u_force, p.v_force)
+        omega = -body.omega_z
+        height = body.centre[1] - sc.bedding.level
+        speed = float(self.forms.speed.value)
+        slip = body.velocity[0] - omega * height
+        reference = max(abs(body.velocity[0]), abs(omega * height))
+        m = {k: compat.assemble_scalar(f, self.comm) for k, f in self._powers.items()}
+        F_N, F_T, contact = m["normal_force"], m["tangential_force"], m["contact_length"]
+        Om = float(self.forms.omega.value)
+        return {
+            "speed": speed, "angular_velocity": -Om, "rigid_body_angular_velocity": omega,
+            "centre_height": height, "slip_velocity": slip,
+            "slip_ratio": slip / reference if reference > 1e-12 else 0.0,
+            "patch_slip_velocity": m["pressure_slip"] / F_N if F_N > 0 else float("nan"),
+            "moment": self.moment, "normal_force": F_N, "tangential_force": F_T,
+            "friction_ratio": F_T / F_N if F_N > 0 else float("nan"),
+            "axle_force": self.axle_force, "contact_length": contact,
+            "stick_fraction": m["stick_length"] / contact if contact > 0 else 0.0,
+            "axle_power": m["axle_power"],
+            **{k: m[k] for k in ("viscous_power", "elastic_power", "friction_power",
+                                 "upwind_power", "bedding_power")},
+            "newton_iterations": self.iterations,
+        }
