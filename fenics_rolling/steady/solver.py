@@ -35,8 +35,16 @@ from fenics_rolling.steady.forms import SteadyForms
 LOAD_STEPS = (0.25, 0.5, 1.0)
 
 
+#: The secant on Omega changes it by at most this fraction of |Omega| + v/R per step.
+MAX_RATE_STEP = 0.02
+
+
 class SteadyDiverged(RuntimeError):
     """Newton did not converge at a continuation point."""
+
+
+class NoSteadyState(RuntimeError):
+    """No state with the requested slip ratio or moment was found."""
 
 
 class SteadySolver:
@@ -196,26 +204,73 @@ class SteadySolver:
             self.forms.speed.value = v0 + s * (speed - v0)
             self.newton()
 
-    def at(self, omega: float, speed: float) -> None:
-        """The steady state at (Omega, v) from the current one: a continuation that halves
-        its step where Newton fails (up to 1/64 of the way)."""
+    def at(self, omega: float, speed: float, steps: int = 1) -> None:
+        """The steady state at (Omega, v) from the current one: a continuation in ``steps``
+        equal steps, each halved where Newton fails (down to 1/64 of the first)."""
         om0, v0 = float(self.forms.omega.value), float(self.forms.speed.value)
         saved = (self.forms.x.x.array.copy(), self.axle_force, self.moment)
-        s, step = 0.0, 1.0
-        while s < 1.0:
+        s, step = 0.0, 1.0 / steps
+        while s < 1.0 - 1e-12:
             t = min(1.0, s + step)
             self.forms.omega.value = om0 + t * (omega - om0)
             self.forms.speed.value = v0 + t * (speed - v0)
             try:
                 self.newton()
             except SteadyDiverged:
-                if step < 1.0 / 64:
+                if step < 1.0 / (64 * steps):
                     raise
                 self.forms.x.x.array[:], self.axle_force, self.moment = saved
                 step *= 0.5
                 continue
             saved = (self.forms.x.x.array.copy(), self.axle_force, self.moment)
             s = t
+
+    def solve(self, steady) -> dict:
+        """The state that the scene's ``[steady]`` section asks for, from the static one:
+        Omega given (``angular_velocity``), or found by a secant on the slip ratio
+        (``slip_ratio``) or on the moment (``moment``); returns ``summary()``."""
+        self.static()
+        v, steps = steady.speed, steady.continuation_steps
+        height = self.summary()["centre_height"]
+        if steady.mode == "angular_velocity":
+            self.at(-steady.value, v, steps)
+            return self.summary()
+        ratio = steady.value if steady.mode == "slip_ratio" else 0.0
+        # omega h from the ratio's definition (s = v - omega h over max(|v|, |omega h|))
+        omega = (v / (1.0 + ratio) if ratio < 0.0 else v * (1.0 - ratio)) / height
+        self.at(-omega, v, steps)
+        if steady.mode == "slip_ratio":
+            return self._secant(lambda m: m["slip_ratio"], ratio, 1e-6 + 1e-4 * abs(ratio))
+        scale = self.problem.weight * self.scene.wheel.outer_radius
+        return self._secant(lambda m: m["moment"], steady.value, 1e-6 * scale)
+
+    def _secant(self, measure, target: float, tolerance: float, max_steps: int = 30) -> dict:
+        """Omega such that ``measure(summary())`` = target, by the secant from the current
+        state; Omega changes by at most ``MAX_RATE_STEP`` of itself (plus v/R) per step."""
+        R = self.scene.wheel.outer_radius
+        v = float(self.forms.speed.value)
+        limit = MAX_RATE_STEP * (abs(float(self.forms.omega.value)) + abs(v) / R)
+        m = self.summary()
+        om, f = float(self.forms.omega.value), measure(m) - target
+        om_prev, f_prev = None, None
+        for _ in range(max_steps):
+            if abs(f) <= tolerance:
+                return m
+            if f_prev is None or f == f_prev:
+                step = 1e-2 * limit     # a probe: the secant learns the slope's sign
+            else:
+                step = -f * (om - om_prev) / (f - f_prev)
+            step = max(-limit, min(limit, step))
+            om_prev, f_prev = om, f
+            om += step
+            self.at(om, v)
+            m = self.summary()
+            f = measure(m) - target
+        raise NoSteadyState(
+            f"steady: no steady state found for this target ({target:.6g}): after {max_steps} "
+            f"secant steps it is {f + target:.6g} at angular_velocity {-om:.6g} rad/s "
+            f"(friction ratio {m['friction_ratio']:.4g}; a moment above what friction can "
+            f"transmit, kappa F_N h, has no steady state)")
 
     # -- measures --------------------------------------------------------------------------------
     def update_fields(self) -> None:

@@ -1,0 +1,178 @@
+"""``fenics-rolling steady`` and ``fenics-rolling stability``: one steady state (and its modes)
+into an output folder.
+
+``steady`` writes ``steady.json`` (the state's measures, ``SteadySolver.summary``, with the
+scene and the timings), ``contact.csv`` (the tread nodes in contact: x - z1, p_n, p_t, slip,
+stick, the transient model's patch columns) and ``steady.xdmf`` (displacement, velocity in the
+ground frame, contact pressure). ``stability`` also solves the quadratic eigenproblem about the
+state and writes ``eigenvalues.csv`` (real, imag, frequency_hz, damping_ratio, error,
+rigid_share),
+``stability.json`` (stable, the leading eigenvalue; the discretised neutral modes apart,
+``stability.rigid_shares``) and ``modes.xdmf`` (the displacement part
+of each mode, real and imaginary, one "time" per mode). Exit statuses as for ``run``: 2 bad
+input (a folder that is not empty without --force, a 3D scene), 3 no steady state.
+"""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import sys
+import time
+
+import numpy as np
+from mpi4py import MPI
+
+from fenics_rolling import compat, run_folder
+from fenics_rolling.runner import EXIT_BAD_INPUT, EXIT_DIVERGED, versions
+from fenics_rolling.scene import scene_to_dict
+
+#: contact.csv's columns (the patch rows of ``RollingProblem.patch_rows``, 2D).
+CONTACT_COLUMNS = ("x", "theta", "y", "p_n", "p_t", "slip", "stick")
+
+
+def _say(comm, message: str, stream=None) -> None:
+    if comm.rank == 0:
+        print(message, file=stream or sys.stdout, flush=True)
+
+
+def _write_json(folder: pathlib.Path, name: str, data: dict, comm) -> None:
+    if comm.rank == 0:
+        (folder / name).write_text(json.dumps(data, indent=2) + "\n")
+
+
+def _contact_rows(solver) -> list[dict]:
+    rows = solver.problem.patch_rows()
+    if rows is None:
+        return []
+    # rows: node, theta, x - z1, y, slip, p_n, p_t, stick
+    return [dict(zip(CONTACT_COLUMNS, (r[2], r[1], r[3], r[5], r[6], r[4], int(r[7]))))
+            for r in rows]
+
+
+def _stick_zone(rows: list[dict]) -> dict:
+    """Where the sticking nodes are: their x range (m, from the centre; + is ahead)."""
+    xs = [r["x"] for r in rows if r["stick"]]
+    if not xs:
+        return {"stick_from": None, "stick_to": None, "stick_at": "none"}
+    lead, trail = max(r["x"] for r in rows), min(r["x"] for r in rows)
+    mid = 0.5 * (lead + trail)
+    at = "leading" if min(xs) > mid - 1e-12 else "trailing" if max(xs) < mid + 1e-12 else "both"
+    return {"stick_from": min(xs), "stick_to": max(xs), "stick_at": at}
+
+
+def _solve(scene, out, force, progress, comm, command):
+    """Prepare the folder and solve the steady state: (folder, solver, summary, code)."""
+    from fenics_rolling.steady.solver import NoSteadyState, SteadyDiverged, SteadySolver
+
+    try:
+        folder = run_folder.prepare(out, force, comm)
+    except run_folder.FolderError as err:
+        _say(comm, f"fenics-rolling: {err}", sys.stderr)
+        return None, None, None, EXIT_BAD_INPUT
+    if scene.mesh.dim != 2:
+        _say(comm, f"fenics-rolling: scene error: mesh.dim = {scene.mesh.dim}: {command} is "
+                   "2D only (plane strain); set mesh.dim = 2", sys.stderr)
+        return folder, None, None, EXIT_BAD_INPUT
+    started = time.perf_counter()
+    solver = SteadySolver(scene, comm)
+    setup = time.perf_counter() - started
+    meta = {"command": command, "scene": scene_to_dict(scene), "versions": versions(),
+            "processes": comm.size, "dofs": compat.global_dofs(solver.forms.W),
+            "mode": scene.steady.mode}
+    try:
+        summary = solver.solve(scene.steady)
+        summary["converged"] = True
+    except (NoSteadyState, SteadyDiverged) as err:
+        _say(comm, f"fenics-rolling: {err}", sys.stderr)
+        meta.update(converged=False, error=str(err))
+        _write_json(folder, "steady.json", meta, comm)
+        return folder, solver, None, EXIT_DIVERGED
+    rows = _contact_rows(solver)
+    summary.update(comm.bcast(_stick_zone(rows) if comm.rank == 0 else None, root=0))
+    given = scene.loads.axle_force
+    summary["scene_axle_force"] = given
+    if abs(given + summary["tangential_force"]) > 1e-3 * solver.problem.force_scale:
+        summary["note"] = (f"a steady state needs loads.axle_force = {summary['axle_force']:.6g}"
+                           f" N/m (= -F_T); with the scene's {given:.6g} the wheel accelerates "
+                           f"at {(given + summary['tangential_force']) / solver.problem.wheel_mass:.4g}"
+                           " m/s^2")
+    summary["timings"] = {"setup": setup, "solve": time.perf_counter() - started - setup}
+    meta.update(summary)
+    _write_json(folder, "steady.json", meta, comm)
+    if comm.rank == 0:
+        run_folder.write_csv(folder / "contact.csv", rows, CONTACT_COLUMNS)
+    p = solver.problem
+    p.update_pressure()
+    with compat.open_xdmf(comm, str(folder / "steady.xdmf")) as xdmf:
+        xdmf.write_mesh(p.msh)
+        for f in (p.u_n, p.v_n, p.pressure):
+            xdmf.write_function(f, 0.0)
+    if progress:
+        _say(comm, f"fenics-rolling: steady state at v = {summary['speed']:.4g} m/s, omega = "
+                   f"{summary['angular_velocity']:.6g} rad/s: slip ratio "
+                   f"{summary['slip_ratio']:.4e}, M = {summary['moment']:.6g}, F_T = "
+                   f"{summary['tangential_force']:.6g}, F_N = {summary['normal_force']:.6g}"
+                   f" ({summary['newton_iterations']} Newton iterations, "
+                   f"{summary['timings']['solve']:.1f} s); results in {folder}/")
+        if "note" in summary:
+            _say(comm, f"fenics-rolling: note: {summary['note']}")
+    return folder, solver, meta, 0
+
+
+def steady(scene, out: str, *, force: bool = False, progress: bool = True,
+           scene_source: str = "", comm=None) -> int:
+    """The steady state of the scene's ``[steady]`` section into ``out``; the exit status."""
+    comm = MPI.COMM_WORLD if comm is None else comm
+    return _solve(scene, out, force, progress, comm, "steady")[3]
+
+
+def stability(scene, out: str, *, force: bool = False, progress: bool = True,
+              scene_source: str = "", comm=None) -> int:
+    """The steady state and its ``steady.modes`` modes nearest the slow end of the spectrum."""
+    from fenics_rolling.steady import stability as stab
+
+    comm = MPI.COMM_WORLD if comm is None else comm
+    folder, solver, meta, code = _solve(scene, out, force, progress, comm, "stability")
+    if code:
+        return code
+    started = time.perf_counter()
+    modal, shares, rigid = stab.spectrum(solver, scene.steady.modes)
+    rows = [{"real": e.value.real, "imag": e.value.imag, "frequency_hz": e.frequency_hz,
+             "damping_ratio": e.damping_ratio, "error": e.error, "rigid_share": share}
+            for e, share in zip(modal, shares)]
+    result = {**stab.verdict(modal, shares), "modes": len(modal), "rigid_eigenvalues": len(rigid),
+              "target": stab.default_target(solver),
+              "timings": {"eigen": time.perf_counter() - started}, "steady": meta}
+    _write_json(folder, "stability.json", result, comm)
+    if comm.rank == 0:
+        run_folder.write_csv(folder / "eigenvalues.csv", rows, list(rows[0]) if rows else ())
+    _write_modes(folder, solver, modal, comm)
+    if progress:
+        lead = result["leading_eigenvalue"] or {k: float("nan") for k in (
+            "real", "imag", "frequency_hz", "damping_ratio")}
+        _say(comm, f"fenics-rolling: {'stable' if result['stable'] else 'UNSTABLE'}: leading "
+                   f"eigenvalue {lead['real']:.5g} {lead['imag']:+.5g}i 1/s "
+                   f"({lead['frequency_hz']:.4g} Hz, damping ratio {lead['damping_ratio']:.3g})"
+                   f"; {len(modal)} modes in {folder}/eigenvalues.csv")
+    return 0
+
+
+def _write_modes(folder, solver, modal, comm) -> None:
+    """The displacement part of each mode (real and imaginary) into modes.xdmf, mode k at
+    "time" k, each scaled to a unit largest displacement."""
+    from fenics_rolling.steady.stability import displacement_part
+
+    p = solver.problem
+    re = compat.fem.Function(p.V, name="mode_real")
+    im = compat.fem.Function(p.V, name="mode_imag")
+    with compat.open_xdmf(comm, str(folder / "modes.xdmf")) as xdmf:
+        xdmf.write_mesh(p.msh)
+        for k, e in enumerate(modal):
+            for vec, target in ((e.real, re), (e.imag, im)):
+                displacement_part(solver, vec, target)
+            scale = comm.allreduce(max(np.abs(re.x.array).max(initial=0.0),
+                                       np.abs(im.x.array).max(initial=0.0)), op=MPI.MAX)
+            for target in (re, im):
+                target.x.array[:] /= scale if scale > 0 else 1.0
+                xdmf.write_function(target, float(k))

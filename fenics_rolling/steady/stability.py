@@ -1,0 +1,133 @@
+"""Stability of a steady rolling state: the modes of the motion linearised about it.
+
+In the frame of the axle, u = u_s + e^(lambda t) phi with u_s the steady state
+(``steady.solver``) gives (lambda^2 M + lambda C + K) phi = 0 with the derivatives of the one
+residual of ``steady.forms`` at the steady state: K = dR/du (the SVK and geometric tangent,
+the centrifugal -Omega^2 int rho D phi . D du, the convective Kelvin-Voigt part, the bedding and
+the friction's tangent, which is not symmetric: the source of mode-coupling flutter), C = dR/du_t
+(Kelvin-Voigt, the friction's dashpot 2 kappa p_n / (pi nu (1 + (s/nu)^2)) on the tread and the
+gyroscopic G = Omega int rho [(D phi) . du - phi . D du], skew by construction) and
+M = dR/du_tt. The axle loads stay at their steady values (dead F_G, F_Z; the follower moment M
+at its value): the perturbation of a wheel under given loads, as the transient model has it.
+The auxiliary field Z = D u has no time derivative: its rows of M and C are zero, which adds
+infinite eigenvalues, harmless under shift-and-invert.
+
+The free wheel has zero eigenvalues: the horizontal shift and the relabelling rotation of the
+steady state (``steady.solver``). They are reported as ``rigid`` (|lambda| below
+``RIGID_RATE``) and left out of the stability verdict.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from dolfinx import fem
+
+from fenics_rolling import compat
+from fenics_rolling.steady.eigen import quadratic_eigenpairs
+
+#: |lambda| below this (1/s) is a rigid-body (zero) eigenvalue of the free wheel.
+RIGID_RATE = 1e-6
+#: A mode whose ``rigid_shares`` is at least this is the discretised neutral motion.
+NEUTRAL_SHARE = 0.99
+
+
+def matrices(solver):
+    """(K, C, M) of the linearised motion about the solver's current steady state."""
+    solver.update_fields()      # sets the steady loads too
+    f = solver.forms
+    out = []
+    for form in (f.jacobian, f.damping_form(), f.mass_form()):
+        compiled = compat.create_form(form)
+        A = compat.create_matrix(compiled)
+        compat.assemble_matrix_into(A, compiled)
+        out.append(A)
+    return tuple(out)
+
+
+def default_target(solver) -> float:
+    """A real shift near the slow end of the spectrum: a tenth of the wheel's bounce rate on the
+    bedding, sqrt(k_b / m) with k_b = k times the contact length (1/s)."""
+    p = solver.problem
+    s = solver.summary()
+    k = solver.scene.bedding.modulus * max(s["contact_length"], 1e-3)
+    return 0.1 * math.sqrt(k / (p.wheel_mass + solver.scene.loads.axle_mass))
+
+
+def displacement_part(solver, vec, out):
+    """The displacement part of a mixed-space vector into the problem's Function ``out``."""
+    full = fem.Function(solver.forms.W)
+    full.x.array[:len(vec.array_r)] = vec.array_r
+    full.x.scatter_forward()
+    V0, dofs = solver.forms.W.sub(0).collapse()
+    part = fem.Function(V0)
+    part.x.array[:] = full.x.array[np.asarray(dofs)]
+    out.interpolate(part)
+
+
+def rigid_shares(solver, pairs) -> list[float]:
+    """Each mode's share in the two motions that leave the steady state unchanged, the
+    horizontal shift e_1 and the relabelling rotation F w: |P phi|^2 / |phi|^2 in the mass
+    norm, P the mass-orthogonal projection on their span. On the mesh the relabelling is not
+    exactly free (the discrete annulus is not rotationally invariant), so it appears as a slow
+    mode whose frequency and growth fall with h: a share near 1 marks it as that artefact."""
+    p = solver.problem
+    M = p.mass_matrix
+    shift = fem.Function(p.V)
+    shift.x.array.reshape(-1, p.gdim)[:, 0] = 1.0
+    turn = fem.Function(p.V)
+    turn.interpolate(compat.expression(solver.forms.rotation_velocity
+                                       / (solver.forms.omega + 1e-300), p.V))
+    basis = [compat.petsc_vector(f) for f in (shift, turn)]
+    work = M.createVecRight()
+
+    def inner(a, b):
+        M.mult(b, work)
+        return a.dot(work)
+
+    gram = np.array([[inner(a, b) for b in basis] for a in basis])
+    re, im = fem.Function(p.V), fem.Function(p.V)
+    shares = []
+    for e in pairs:
+        displacement_part(solver, e.real, re)
+        displacement_part(solver, e.imag, im)
+        total, projected = 0.0, 0.0
+        for f in (re, im):
+            x = compat.petsc_vector(f)
+            c = np.array([inner(b, x) for b in basis])
+            total += inner(x, x)
+            projected += c @ np.linalg.solve(gram, c)
+        shares.append(projected / total if total > 0 else 0.0)
+    return shares
+
+
+def spectrum(solver, modes: int, target: float | None = None):
+    """The ``modes`` eigenpairs nearest the target (not counting the rigid ones), most unstable
+    first, each of a conjugate pair once (Im lambda >= 0), with their ``rigid_shares``; and
+    the rigid ones."""
+    K, C, M = matrices(solver)
+    sigma = default_target(solver) if target is None else target
+    pairs = quadratic_eigenpairs(K, C, M, nev=2 * modes + 4, target=sigma, comm=solver.comm)
+    rigid = [e for e in pairs if abs(e.value) < RIGID_RATE]
+    modal = [e for e in pairs if abs(e.value) >= RIGID_RATE and e.value.imag >= 0.0]
+    modal.sort(key=lambda e: abs(e.value - sigma))
+    modal = sorted(modal[:modes], key=lambda e: -e.value.real)
+    return modal, rigid_shares(solver, modal), rigid
+
+
+def verdict(modal, shares) -> dict:
+    """stable (every computed mode that is not the discretised neutral motion, share at least
+    ``NEUTRAL_SHARE`` (0.999998 measured; torsional modes that turn the tread reach 0.85), decays, see
+    ``rigid_shares``), and the leading eigenvalue (largest Re lambda) of those modes, and of
+    the neutral ones."""
+    def describe(e, share):
+        return {"real": e.value.real, "imag": e.value.imag, "frequency_hz": e.frequency_hz,
+                "damping_ratio": e.damping_ratio, "error": e.error, "rigid_share": share}
+
+    elastic = [(e, s) for e, s in zip(modal, shares) if s < NEUTRAL_SHARE]
+    neutral = [(e, s) for e, s in zip(modal, shares) if s >= NEUTRAL_SHARE]
+    out = {"stable": bool(elastic and elastic[0][0].value.real < 0.0),
+           "leading_eigenvalue": describe(*elastic[0]) if elastic else None,
+           "neutral_modes": [describe(e, s) for e, s in neutral]}
+    return out
