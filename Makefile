@@ -5,7 +5,7 @@ SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
 APT_PACKAGES := python3-dolfinx python3-petsc4py python3-mpi4py python3-gmsh python3-pytest \
-	python3-matplotlib python3-h5py python3-venv python3-setuptools python3-pip libopenblas0 \
+	python3-matplotlib python3-h5py python3-slepc4py python3-venv python3-setuptools python3-pip libopenblas0 \
 	openmpi-bin make
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # Open MPI refuses root unless told; one rank per core, no BLAS threads on top of MPI ranks.

@@ -137,7 +137,12 @@ class SteadyForms:
         slip = self.velocity[0]
         hub = loads.hub_traction(ufl.FacetNormal(p.msh), self.u, c.hub_length, c.hub_area,
                                  p.loads)
-        return {"upwind_power": self.upwind_power,
+        x = X + self.u
+        rho = c.density
+        return {"momentum_x": rho * self.velocity[0] * m.dx,
+                "momentum_y": rho * self.velocity[1] * m.dx,
+                "angular_momentum": rho * kinematics.cross_2d(x, self.velocity) * m.dx,
+                "upwind_power": self.upwind_power,
                 "axle_power": ufl.inner(hub, self.velocity) * m.ds_hub,
                 "viscous_power": ufl.inner(self.viscous_stress, self.strain_rate) * m.dx,
                 "elastic_power": ufl.inner(S, self.strain_rate) * m.dx,

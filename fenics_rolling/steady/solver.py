@@ -35,8 +35,10 @@ from fenics_rolling.steady.forms import SteadyForms
 LOAD_STEPS = (0.25, 0.5, 1.0)
 
 
-#: The secant on Omega changes it by at most this fraction of |Omega| + v/R per step.
+#: The search for Omega changes it by at most this fraction of |Omega| + v/R per step.
 MAX_RATE_STEP = 0.02
+#: Newton's residual tolerance is this times solver.force_tolerance times the weight.
+TOLERANCE_FACTOR = 1e-3
 
 
 class SteadyDiverged(RuntimeError):
@@ -82,7 +84,8 @@ class SteadySolver:
         self._find_gauge_dofs()
         R = self.scene.wheel.outer_radius
         self.penalty = self.scene.material.young_modulus * R
-        self.tolerance = self.scene.solver.force_tolerance * p.force_scale
+        # tighter than a time step's: the stick zone's stiff friction makes F_T sensitive to it
+        self.tolerance = TOLERANCE_FACTOR * self.scene.solver.force_tolerance * p.force_scale
 
     # -- gauge ---------------------------------------------------------------------------------
     def _find_gauge_dofs(self) -> None:
@@ -92,15 +95,19 @@ class SteadySolver:
         Vx, _ = sub.collapse()
         facets = self.problem.wheel.facet_tags.find(geometry.HUB)
         dofs, dofs_x = compat.locate_dofs_sub(sub, Vx, msh.topology.dim - 1, facets)
-        y = Vx.tabulate_dof_coordinates()[dofs_x, 1]
+        X = Vx.tabulate_dof_coordinates()[dofs_x]
         owned = W.dofmap.index_map.size_local
         start = W.dofmap.index_map.local_range[0]
         mask = dofs < owned
         self.gauge = []
         for sign in (1.0, -1.0):
-            best = float(np.max(sign * y[mask])) if mask.any() else -np.inf
-            value, rank = self.comm.allreduce((best, self.comm.rank), op=MPI.MAXLOC)
-            local = int(dofs[mask][np.argmax(sign * y[mask])]) if rank == self.comm.rank else -1
+            # highest (lowest) y, a tie (a mesh symmetric about x = 0) broken by the larger x,
+            # so that every partition picks the same node
+            keys = [(round(sign * y, 12), round(x, 12)) for x, y in X[mask, :2]]
+            best = max(range(len(keys)), key=keys.__getitem__) if keys else None
+            candidates = self.comm.allgather((keys[best], self.comm.rank) if keys else None)
+            _, rank = max(c for c in candidates if c is not None)
+            local = int(dofs[mask][best]) if rank == self.comm.rank else -1
             self.gauge.append((rank, start + local if local >= 0 else -1, local))
 
     def _gauge_values(self, vec: PETSc.Vec) -> np.ndarray:
@@ -244,31 +251,50 @@ class SteadySolver:
         scale = self.problem.weight * self.scene.wheel.outer_radius
         return self._secant(lambda m: m["moment"], steady.value, 1e-6 * scale)
 
-    def _secant(self, measure, target: float, tolerance: float, max_steps: int = 30) -> dict:
-        """Omega such that ``measure(summary())`` = target, by the secant from the current
-        state; Omega changes by at most ``MAX_RATE_STEP`` of itself (plus v/R) per step."""
+    def _secant(self, measure, target: float, tolerance: float, max_steps: int = 40) -> dict:
+        """Omega such that ``measure(summary())`` = target, from the current state: steps of
+        at most ``MAX_RATE_STEP`` (|Omega| + v/R) (a secant, or doubling probes while the
+        measure is flat) until the target is bracketed, then false position with the
+        Illinois rule inside the bracket, which converges however steep or flat the curve."""
         R = self.scene.wheel.outer_radius
         v = float(self.forms.speed.value)
         limit = MAX_RATE_STEP * (abs(float(self.forms.omega.value)) + abs(v) / R)
         m = self.summary()
         om, f = float(self.forms.omega.value), measure(m) - target
-        om_prev, f_prev = None, None
+        prev = None                      # (Omega, f) of the last state
+        bracket = None                   # [(Omega, f), (Omega, f)] with f of both signs
+        probe = 1e-3 * limit
         for _ in range(max_steps):
             if abs(f) <= tolerance:
                 return m
-            if f_prev is None or f == f_prev:
-                step = 1e-2 * limit     # a probe: the secant learns the slope's sign
+            if bracket is not None:
+                (a, fa), (b, fb) = bracket
+                new = b - fb * (b - a) / (fb - fa)
+            elif prev is None or f == prev[1]:
+                new = om + probe
             else:
-                step = -f * (om - om_prev) / (f - f_prev)
-            step = max(-limit, min(limit, step))
-            om_prev, f_prev = om, f
-            om += step
+                slope = (f - prev[1]) / (om - prev[0])
+                new = om - f / slope if slope != 0.0 else om + probe
+                if (new - om) * slope * f > 0.0:     # walking uphill: probe the other way
+                    new = om - math.copysign(abs(probe), f * slope)
+                new = om + max(-limit, min(limit, new - om))
+                probe = 2.0 * (new - om)
+            prev = (om, f)
+            om = new
             self.at(om, v)
             m = self.summary()
             f = measure(m) - target
+            if bracket is not None:
+                (a, fa), (b, fb) = bracket
+                if f * fb < 0.0:
+                    bracket = [(b, fb), (om, f)]
+                else:
+                    bracket = [(a, 0.5 * fa), (om, f)]     # Illinois: halve the stale end
+            elif f * prev[1] < 0.0:
+                bracket = [prev, (om, f)]
         raise NoSteadyState(
             f"steady: no steady state found for this target ({target:.6g}): after {max_steps} "
-            f"secant steps it is {f + target:.6g} at angular_velocity {-om:.6g} rad/s "
+            f"steps it is {f + target:.6g} at angular_velocity {-om:.6g} rad/s "
             f"(friction ratio {m['friction_ratio']:.4g}; a moment above what friction can "
             f"transmit, kappa F_N h, has no steady state)")
 
@@ -291,13 +317,19 @@ class SteadySolver:
         """The steady state's measures (the time series' definitions; SI units, per metre)."""
         p, sc = self.problem, self.scene
         self.update_fields()
-        body = p.body.motion(p.u_force, p.v_force)
-        omega = -body.omega_z
-        height = body.centre[1] - sc.bedding.level
-        speed = float(self.forms.speed.value)
-        slip = body.velocity[0] - omega * height
-        reference = max(abs(body.velocity[0]), abs(omega * height))
         m = {k: compat.assemble_scalar(f, self.comm) for k, f in self._powers.items()}
+        # the rigid body of Eq. (6) as the time series has it, with the exact velocity V (a
+        # nodal interpolation of V = v e_1 + Omega F w would depend on the partition)
+        body = p.body.motion(p.u_force, p.v_force)
+        mass = p.wheel_mass
+        velocity = (m["momentum_x"] / mass, m["momentum_y"] / mass)
+        z = body.centre
+        spin = m["angular_momentum"] - mass * (z[0] * velocity[1] - z[1] * velocity[0])
+        omega = -spin / body.polar_inertia
+        height = z[1] - sc.bedding.level
+        speed = float(self.forms.speed.value)
+        slip = velocity[0] - omega * height
+        reference = max(abs(velocity[0]), abs(omega * height))
         F_N, F_T, contact = m["normal_force"], m["tangential_force"], m["contact_length"]
         Om = float(self.forms.omega.value)
         return {

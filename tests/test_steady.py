@@ -1,0 +1,172 @@
+"""The steady rolling state in the frame of the axle and its stability (``fenics_rolling.steady``).
+
+One coarse mesh (the suite's ``COARSE``) for every test, so the axle-frame forms compile once.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from conftest import COARSE, ROOT, SUBPROCESS_ENV, simulation
+from fenics_rolling.scene import load_scene
+from fenics_rolling.steady import stability
+from fenics_rolling.steady.solver import SteadySolver
+
+#: The driven state of the energy and balance tests: v = 1 m/s, rolling 0.5 % faster than the
+#: free-rolling rate v / h (a slip ratio near -1 %, F_T ~ 0.6 kappa F_N).
+SPEED, OVERSPIN = 1.0, 1.005
+
+
+#: The steady tests' mesh: the suite's coarse one with the tread at 1 cm (the upwinded friction's
+#: energy balance closes to 0.9 % there, to 13 % on 2 cm).
+STEADY = COARSE + ["mesh.tread_size=0.01"]
+
+
+def driven_state(*overrides):
+    solver = SteadySolver(load_scene(None, STEADY + list(overrides)), MPI.COMM_WORLD)
+    solver.static()
+    height = solver.summary()["centre_height"]
+    solver.at(-OVERSPIN * SPEED / height, SPEED, 4)
+    return solver
+
+
+@pytest.fixture(scope="module")
+def driven():
+    solver = driven_state()
+    return solver, solver.summary()
+
+
+def test_static_state_is_the_settled_wheel():
+    """Omega = v = 0 gives the transient model's settled wheel: F_N = W to round-off and the
+    displacement, up to a shift along x, to 0.5 % of its largest value (measured 0.05 %: the
+    settle stops at F_N = W to 1e-3 with the bounce's last wiggle). Frictionless: with friction the settled
+    patch is history-dependent (its points stick as they land, and the wheel sinks 1.8 % less
+    than the steady limit, where s = 0 leaves no friction at all)."""
+    sim = simulation("time.drive_time=0", "friction.law=none")
+    sim.run()
+    solver = SteadySolver(load_scene(None, COARSE + ["friction.law=none"]), MPI.COMM_WORLD)
+    solver.static()
+    state = solver.summary()
+    assert state["normal_force"] == pytest.approx(solver.problem.weight, rel=1e-6)
+    assert abs(state["moment"]) < 1e-3 * solver.problem.weight * 0.3
+    assert abs(state["axle_force"]) < 1e-6 * solver.problem.weight
+
+    def nodal(problem):
+        X = problem.V.tabulate_dof_coordinates()[:, :2]
+        u = problem.u_n.x.array.reshape(-1, 2)
+        return X, u
+
+    X_t, u_t = nodal(sim.problem)
+    X_s, u_s = nodal(solver.problem)
+    order_t, order_s = np.lexsort(X_t.T), np.lexsort(X_s.T)
+    np.testing.assert_allclose(X_t[order_t], X_s[order_s], atol=1e-12)
+    difference = u_t[order_t] - u_s[order_s]
+    # frictionless, the settled wheel is free to drift along x and to turn: the steady gauge
+    # holds the axle and the hub's rotation; remove the best-fit shift and rotation
+    Y = X_t[order_t] - np.asarray(solver.problem.wheel.centre[:2])
+    modes = np.stack([np.column_stack([np.ones(len(Y)), np.zeros(len(Y))]),
+                      np.column_stack([-Y[:, 1], Y[:, 0]])])
+    A = modes.reshape(2, -1).T
+    difference -= (A @ np.linalg.lstsq(A, difference.ravel(), rcond=None)[0]).reshape(-1, 2)
+    assert np.abs(difference).max() < 5e-3 * np.abs(u_t).max()
+
+
+def test_axle_loads_balance_friction(driven):
+    """A steady state needs F_Z = -F_T (the mean acceleration is zero: int rho D(.) = 0, and
+    the mesh's centroid is the centre), to Newton's tolerance; the moment is F_T times the
+    loaded height, within the tyre's deformation F_T (R - h) (rolling resistance and the
+    patch's lever arm)."""
+    solver, s = driven
+    assert s["axle_force"] == pytest.approx(-s["tangential_force"], rel=1e-5)
+    R = solver.scene.wheel.outer_radius
+    h = s["centre_height"]
+    assert abs(s["moment"] - s["tangential_force"] * h) <= s["tangential_force"] * (R - h)
+    assert 0.3 < s["friction_ratio"] < 0.9          # driven, not saturated
+    assert s["slip_ratio"] < 0.0 and s["angular_velocity"] > 0.0
+
+
+def test_energy_balance(driven):
+    """The axle's power equals the dissipation: viscous + friction + the upwinding's own
+    (numerical, O(h): 15 W of 47 here, half that at h/2) - the bedding's work, and the elastic
+    stress's (zero in the continuum). Measured mismatch 0.9 % on this mesh, 0.1 % at h/2;
+    without the upwinding 3.6 % and 14 % (the Galerkin stick zone oscillates); 2 %."""
+    _, s = driven
+    dissipated = (s["viscous_power"] + s["friction_power"] + s["upwind_power"]
+                  + s["elastic_power"] - s["bedding_power"])
+    assert s["axle_power"] > 0.0
+    assert dissipated == pytest.approx(s["axle_power"], rel=0.02)
+
+
+def test_creep_curve_linear_then_saturated():
+    """A stiff wheel rolling slowly: F_T grows linearly with a small slip input (doubling the
+    slip doubles F_T to 3 %, the arctan's curvature at |s| << nu and the patch's change) and
+    saturates at kappa F_N for a large one (arctan(s / nu) 2/pi > 0.99 once s > 64 nu)."""
+    scene = load_scene(None, STEADY + ["material.young_modulus=5e8",
+                                       "material.retardation_time=0", "steady.speed=0.1",
+                                       "steady.moment=0"])
+    solver = SteadySolver(scene, MPI.COMM_WORLD)
+    free = solver.solve(scene.steady)            # free rolling: M = 0, F_T ~ 0
+    v, omega = 0.1, free["angular_velocity"]
+    forces = []
+    for creep in (1e-4, 2e-4, 0.3):              # spin faster than free rolling by this much
+        solver.at(-omega * (1.0 + creep), v, 2)
+        forces.append(solver.summary())
+    f1, f2, big = (f["tangential_force"] - free["tangential_force"] for f in forces)
+    assert f1 > 0.0 and f2 / f1 == pytest.approx(2.0, rel=0.03)
+    assert big / forces[2]["normal_force"] > 0.99 * scene.friction.coefficient
+
+
+def test_gyroscopic_matrix_is_skew():
+    """Without damping and friction C is the gyroscopic G = Omega int rho [(D phi) . du -
+    phi . D du]: skew to round-off on the curved mesh (the naive form is skew to ~1e-2)."""
+    solver = driven_state("material.retardation_time=0", "friction.law=none")
+    _, C, _ = stability.matrices(solver)
+    skew = C.duplicate(copy=True)
+    skew.transpose()
+    skew.axpy(1.0, C)
+    assert skew.norm() <= 1e-12 * C.norm()
+
+
+def test_undamped_frictionless_rolling_is_conservative():
+    """Undamped, frictionless, on a Winkler bedding counted per reference length (a
+    conservative spring): the linearised motion is Hamiltonian but for the follower moment's
+    tangent (M, the rolling resistance's remainder, is small, not zero) and these slow modes
+    are oscillations without growth or decay, |Re lambda| <= 1e-6 |lambda| (measured 1e-7; with
+    Kelvin-Voigt damping the slowest decays at 1.5e-2)."""
+    solver = driven_state("material.retardation_time=0", "friction.law=none",
+                          "bedding.counted_per=reference")
+    modal, shares, _ = stability.spectrum(solver, 6)
+    elastic = [e for e, share in zip(modal, shares) if share < stability.NEUTRAL_SHARE]
+    assert len(elastic) >= 4
+    for e in elastic:
+        assert abs(e.value.real) <= 1e-6 * abs(e.value)
+
+
+def test_stability_under_mpi_matches_serial(driven, tmp_path):
+    """``fenics-rolling stability`` on 2 ranks gives the serial steady state and leading
+    eigenvalue (to Newton's and the eigen-solver's tolerances, 1e-6), and writes its files."""
+    solver, s = driven
+    modal, shares, _ = stability.spectrum(solver, 4)
+    serial = stability.verdict(modal, shares)["leading_eigenvalue"]
+    out = tmp_path / "stab"
+    sets = [f"--set={o}" for o in STEADY + [f"steady.angular_velocity={s['angular_velocity']}",
+                                             f"steady.speed={SPEED}", "steady.modes=4"]]
+    subprocess.run(["mpirun", "-n", "2", sys.executable, "-m", "fenics_rolling", "stability",
+                    "--out", str(out), *sets], check=True, env=SUBPROCESS_ENV, cwd=ROOT,
+                   capture_output=True, timeout=300)
+    for name in ("steady.json", "contact.csv", "steady.xdmf", "eigenvalues.csv",
+                 "stability.json", "modes.xdmf"):
+        assert (out / name).exists(), name
+    result = json.loads((out / "stability.json").read_text())
+    steady = result["steady"]
+    for key in ("tangential_force", "moment", "normal_force", "slip_ratio"):
+        assert steady[key] == pytest.approx(s[key], rel=1e-6, abs=1e-9), key
+    lead = result["leading_eigenvalue"]
+    assert complex(lead["real"], lead["imag"]) == pytest.approx(
+        complex(serial["real"], serial["imag"]), rel=1e-6)
