@@ -170,3 +170,69 @@ def test_stability_under_mpi_matches_serial(driven, tmp_path):
     lead = result["leading_eigenvalue"]
     assert complex(lead["real"], lead["imag"]) == pytest.approx(
         complex(serial["real"], serial["imag"]), rel=1e-6)
+
+
+def test_spinning_annulus_is_the_corotating_spectrum_shifted():
+    """A free, undamped annulus spinning at Omega (no bedding, loads or friction; linearised
+    about u = 0, axisymmetric): in the frame of the axle a mode phi with L phi = i n phi
+    (L = D - A, the generator of rotations of a vector field; n its circumferential wave
+    number) has the eigenvalue lambda = mu - i n Omega, mu of the same mode in the co-rotating
+    frame (Coriolis 2 Omega A u_t, centrifugal -Omega^2 u). The gmsh annulus is not exactly
+    rotationally invariant, so n is an integer and the shift exact only to the mesh's error:
+    measured 1.8e-6 of |mu| over 6 modes (tolerance 1e-5), n within 0.02 of an integer."""
+    import ufl
+    from dolfinx import fem
+
+    from fenics_rolling import compat
+    from fenics_rolling.physics import materials
+    from fenics_rolling.steady.eigen import quadratic_eigenpairs
+
+    omega = 40.0
+    scene = load_scene(None, STEADY + ["material.retardation_time=0", "friction.law=none",
+                                       "loads.axle_load=0", "loads.gravity=0"])
+    solver = SteadySolver(scene, MPI.COMM_WORLD)
+    p = solver.problem
+    p.params.level.value = -100.0                    # the bedding far below
+    solver.forms.omega.value = omega
+    K, C, M = stability.matrices(solver)             # about u = 0
+    target = 300.0
+    axle = quadratic_eigenpairs(K, C, M, nev=12, target=target, comm=MPI.COMM_WORLD)
+    # the co-rotating frame on the plain vector space
+    c = p.params
+    phi, du = ufl.TrialFunction(p.V), ufl.TestFunction(p.V)
+    A = ufl.as_matrix(((0.0, -1.0), (1.0, 0.0)))
+    rho, dx = c.density, p.measures.dx
+    eps = lambda f: ufl.sym(ufl.grad(f))  # noqa: E731
+    forms = (ufl.inner(materials.hooke_stress(eps(phi), c.lame_lambda, c.lame_mu), eps(du)) * dx
+             - omega**2 * rho * ufl.inner(phi, du) * dx,
+             2.0 * omega * rho * ufl.inner(A * phi, du) * dx,
+             rho * ufl.inner(phi, du) * dx)
+    corot = quadratic_eigenpairs(*(p.matrix(f) for f in forms), nev=40, target=target,
+                                 comm=MPI.COMM_WORLD)
+    mu = np.array([e.value for e in corot])
+    # n of each axle-frame mode: int rho [(L b) . a - (L a) . b] / int rho (a.a + b.b)
+    Y = ufl.SpatialCoordinate(p.msh) - c.centre
+    w = ufl.as_vector((-Y[1], Y[0]))
+    L = rho * ufl.inner(ufl.grad(phi) * w - A * phi, du) * dx
+    B = p.matrix(L)
+    a, b = fem.Function(p.V), fem.Function(p.V)
+    work = p.mass_matrix.createVecRight()
+    checked, worst = 0, 0.0
+    for e in axle:
+        if abs(e.value) < 2.0 * omega:
+            continue               # the rigid motions, turned by the centrifugal -Omega^2 M
+        stability.displacement_part(solver, e.real, a)
+        stability.displacement_part(solver, e.imag, b)
+        va, vb = compat.petsc_vector(a), compat.petsc_vector(b)
+        B.mult(vb, work)
+        lba = work.dot(va)
+        B.mult(va, work)
+        lab = work.dot(vb)
+        norm = p.body.quadratic(p.mass_matrix, a, a) + p.body.quadratic(p.mass_matrix, b, b)
+        n = (lba - lab) / norm
+        assert abs(n - round(n)) < 0.02, n
+        shifted = e.value + 1j * round(n) * omega
+        worst = max(worst, np.min(np.abs(mu - shifted)) / abs(shifted))
+        checked += 1
+    print(f"spinning annulus: {checked} modes, worst relative mismatch {worst:.2e}")
+    assert checked >= 6 and worst <= 1e-5
