@@ -12,17 +12,17 @@
 # 2. the contact patch of one driven state: p_n, p_t and the slip along the arc, and where the
 #    points stick;
 # 3. the spectrum of that state in the complex plane (Re lambda > 0 grows);
-# 4. the leading growth rate over speed and slip: a stability diagram.
+# 4. the leading growth rate over speed and slip: a stability diagram; and the leading mode.
 #
-# Run it with `mpirun -n 2 .venv/bin/python demos/demo_steady_rolling.py`. Under the `CI`
-# environment variable it runs a coarse mesh and fewer points. `fenics-rolling steady` and
-# `fenics-rolling stability` compute one state from a scene's `[steady]` section.
+# Run it with `mpirun -n 2 .venv/bin/python demos/demo_steady_rolling.py` (`CI` set: a coarse
+# mesh, fewer points). `fenics-rolling steady|stability` compute one state of a scene.
 
 # +
 import os
 import pathlib
 
 import numpy as np
+from dolfinx import fem
 from mpi4py import MPI
 from petsc4py import PETSc
 
@@ -73,9 +73,15 @@ for extra in overspin:
 # +
 solver.at(-1.01 * speed / height, speed, 2)
 state = solver.summary()
-rows = solver.problem.patch_rows()
+rows = solver.contact_rows()      # per tread facet: x - z1, y, p_n, p_t, slip, stick
 modal, shares, _ = stability.spectrum(solver, 4 if ci else 12)
 lead = stability.verdict(modal, shares)["leading_eigenvalue"]
+pair = next(e for e, share in zip(modal, shares) if share < stability.NEUTRAL_SHARE)
+shape = fem.Function(solver.problem.V)
+stability.displacement_part(solver, pair.real, shape)
+owned = solver.problem.V.dofmap.index_map.size_local
+nodes = comm.gather((solver.problem.V.tabulate_dof_coordinates()[:owned, :2],
+                     shape.x.array.reshape(-1, 2)[:owned]), root=0)
 PETSc.Sys.Print(f"leading mode: {lead['real']:.4g} {lead['imag']:+.4g}i 1/s "
                 f"({lead['frequency_hz']:.3g} Hz, damping ratio {lead['damping_ratio']:.3g})")
 # -
@@ -105,11 +111,11 @@ if comm.rank == 0:
     ax[0, 0].plot([-c["slip_ratio"] for c in curve], [c["friction_ratio"] for c in curve], "o-")
     ax[0, 0].axhline(scene.friction.coefficient, ls=":", c="k")
     ax[0, 0].set(xlabel="-slip ratio", ylabel="F_T / F_N", title="steady creep curve")
-    x = rows[:, 2]
-    ax[0, 1].plot(x, rows[:, 5], label="p_n")
-    ax[0, 1].plot(x, rows[:, 6], label="p_t")
-    ax[0, 1].plot(x, scene.friction.coefficient * rows[:, 5], ":", label="kappa p_n")
-    stick = rows[:, 7] > 0
+    x = rows[:, 0]
+    ax[0, 1].plot(x, rows[:, 2], label="p_n")
+    ax[0, 1].plot(x, rows[:, 3], label="p_t")
+    ax[0, 1].plot(x, scene.friction.coefficient * rows[:, 2], ":", label="kappa p_n")
+    stick = rows[:, 5] > 0
     ax[0, 1].plot(x[stick], 0 * x[stick], "k|", ms=12, label="stick")
     ax[0, 1].set(xlabel="x - z1 (m), + ahead", ylabel="Pa", title="contact patch, 1 % overspin")
     ax[0, 1].legend()
@@ -125,7 +131,12 @@ if comm.rank == 0:
     fig.colorbar(image, ax=ax[1, 1])
     fig.tight_layout()
     fig.savefig(out / "steady_rolling.png", dpi=120)
-    print(f"figure in {out / 'steady_rolling.png'}")
+    X, U = (np.vstack(part) for part in zip(*nodes))
+    fig, ax = plt.subplots(figsize=(6, 6))          # the leading mode, drawn on the wheel
+    ax.scatter(*(X + 0.03 * U / np.abs(U).max()).T, c=np.hypot(*U.T), s=2, cmap="viridis")
+    ax.set(aspect="equal", title=f"leading mode, {lead['frequency_hz']:.3g} Hz")
+    fig.savefig(out / "leading_mode.png", dpi=120)
+    print(f"figures in {out}/: steady_rolling.png, leading_mode.png")
     print("fenics_rolling demo finished")
 # -
 

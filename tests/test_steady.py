@@ -91,6 +91,23 @@ def test_axle_loads_balance_friction(driven):
     assert s["slip_ratio"] < 0.0 and s["angular_velocity"] > 0.0
 
 
+def test_adhesion_zone_at_the_leading_edge(driven):
+    """Carter: a driven wheel's points stick where they enter the patch and slip towards its
+    trailing edge. Facet means (``contact_rows``): the trailing facets saturate (|p_t| >
+    0.9 kappa p_n; measured 0.998 and 0.94), the sticking ones lie ahead of the patch's centre, and the stick fraction
+    is between a fifth and nine tenths (the arctan law's 6.3 nu threshold)."""
+    solver, s = driven
+    rows = solver.contact_rows()
+    if MPI.COMM_WORLD.rank != 0:
+        return
+    x, p_n, p_t, stick = rows[:, 0], rows[:, 2], rows[:, 3], rows[:, 5] > 0
+    kappa = solver.scene.friction.coefficient
+    assert stick.any() and not stick.all()
+    assert np.all(np.abs(p_t[:2]) > 0.9 * kappa * p_n[:2])
+    assert x[stick].mean() > 0.5 * (x.min() + x.max())
+    assert 0.2 < s["stick_fraction"] < 0.9
+
+
 def test_energy_balance(driven):
     """The axle's power equals the dissipation: viscous + friction + the upwinding's own
     (numerical, O(h): 15 W of 47 here, half that at h/2) - the bedding's work, and the elastic

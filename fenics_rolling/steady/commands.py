@@ -2,8 +2,8 @@
 into an output folder.
 
 ``steady`` writes ``steady.json`` (the state's measures, ``SteadySolver.summary``, with the
-scene and the timings), ``contact.csv`` (the tread nodes in contact: x - z1, p_n, p_t, slip,
-stick, the transient model's patch columns) and ``steady.xdmf`` (displacement, velocity in the
+scene and the timings), ``contact.csv`` (the tread facets in contact, by their means:
+x - z1, y, p_n, p_t, slip, stick) and ``steady.xdmf`` (displacement, velocity in the
 ground frame, contact pressure). ``stability`` also solves the quadratic eigenproblem about the
 state and writes ``eigenvalues.csv`` (real, imag, frequency_hz, damping_ratio, error,
 rigid_share),
@@ -27,8 +27,8 @@ from fenics_rolling import compat, run_folder
 from fenics_rolling.runner import EXIT_BAD_INPUT, EXIT_DIVERGED, versions
 from fenics_rolling.scene import scene_to_dict
 
-#: contact.csv's columns (the patch rows of ``RollingProblem.patch_rows``, 2D).
-CONTACT_COLUMNS = ("x", "theta", "y", "p_n", "p_t", "slip", "stick")
+#: contact.csv's columns: each tread facet in contact by its means (``SteadySolver.contact_rows``)
+CONTACT_COLUMNS = ("x", "y", "p_n", "p_t", "slip", "stick")
 
 
 def _say(comm, message: str, stream=None) -> None:
@@ -42,23 +42,21 @@ def _write_json(folder: pathlib.Path, name: str, data: dict, comm) -> None:
 
 
 def _contact_rows(solver) -> list[dict]:
-    rows = solver.problem.patch_rows()
+    rows = solver.contact_rows()
     if rows is None:
         return []
-    # rows: node, theta, x - z1, y, slip, p_n, p_t, stick
-    return [dict(zip(CONTACT_COLUMNS, (r[2], r[1], r[3], r[5], r[6], r[4], int(r[7]))))
-            for r in rows]
+    return [dict(zip(CONTACT_COLUMNS, (*r[:5], int(r[5])))) for r in rows]
 
 
 def _stick_zone(rows: list[dict]) -> dict:
-    """Where the sticking nodes are: their x range (m, from the centre; + is ahead)."""
+    """Where the sticking facets are: their x range (m, from the centre; + is ahead), and the
+    half of the patch their mean lies in ("leading" or "trailing"; "none" without any)."""
     xs = [r["x"] for r in rows if r["stick"]]
     if not xs:
         return {"stick_from": None, "stick_to": None, "stick_at": "none"}
-    lead, trail = max(r["x"] for r in rows), min(r["x"] for r in rows)
-    mid = 0.5 * (lead + trail)
-    at = "leading" if min(xs) > mid - 1e-12 else "trailing" if max(xs) < mid + 1e-12 else "both"
-    return {"stick_from": min(xs), "stick_to": max(xs), "stick_at": at}
+    mid = 0.5 * (max(r["x"] for r in rows) + min(r["x"] for r in rows))
+    return {"stick_from": min(xs), "stick_to": max(xs),
+            "stick_at": "leading" if np.mean(xs) >= mid else "trailing"}
 
 
 def _solve(scene, out, force, progress, comm, command):

@@ -112,6 +112,19 @@ class SteadyForms:
         self.d_axle_force = -ufl.inner(e1, du) / c.hub_length * ds_hub
         self.d_moment = -ufl.inner(loads.moment_traction(N, u, c.hub_area), du) * ds_hub
 
+    def patch_form(self, Q):
+        """Per tread facet (a cell-wise constant test function of the 6-vector space Q): its
+        length and the integrals of p_n, p_t, the slip s and the position (x, y) over it, with
+        the residual's quadrature, for the facet means of the contact patch."""
+        p, m, c = self.problem, self.problem.measures, self.problem.params
+        X = ufl.SpatialCoordinate(p.msh)
+        traction = forms.contact_traction(X, self.u, self.velocity, c.level, c.modulus,
+                                          c.friction_coefficient, c.regularisation_velocity,
+                                          p.scene.friction.law, p.support_factor(self.u))
+        x = X + self.u
+        values = ufl.as_vector((1.0, traction[1], traction[0], self.velocity[0], x[0], x[1]))
+        return ufl.inner(values, ufl.TestFunction(Q)) * m.ds_tread
+
     def damping_form(self):
         """C = dR/du_t (Kelvin-Voigt, the friction dashpot, the gyroscopic G)."""
         return ufl.derivative(self.residual, self.x_t, ufl.TrialFunction(self.W))

@@ -24,11 +24,12 @@ import dataclasses
 import math
 
 import numpy as np
+from dolfinx import fem
 from mpi4py import MPI
 from petsc4py import PETSc
 
 from fenics_rolling import compat, geometry
-from fenics_rolling.physics.contact import rigid_winkler_half_width
+from fenics_rolling.physics.contact import rigid_winkler_half_width, stick_velocity
 from fenics_rolling.steady.forms import SteadyForms
 
 #: Load factors of the static solve that starts every continuation (Omega = v = 0).
@@ -81,6 +82,7 @@ class SteadySolver:
         self.axle_force = 0.0
         self.moment = 0.0
         self.iterations = 0
+        self._patch = None
         self._find_gauge_dofs()
         R = self.scene.wheel.outer_radius
         self.penalty = self.scene.material.young_modulus * R
@@ -299,6 +301,34 @@ class SteadySolver:
             f"transmit, kappa F_N h, has no steady state)")
 
     # -- measures --------------------------------------------------------------------------------
+    def contact_rows(self) -> np.ndarray | None:
+        """The tread facets in contact, each by its means (the residual's quadrature): rows
+        (x - z1, y, p_n, p_t, slip, stick), sorted by x - z1 (+ ahead), gathered on rank 0
+        (None elsewhere). Facet means, not nodal values: the slip's derivative D u is
+        two-valued at a vertex, and in the stick zone, where p_t/p_n follows s/nu ~ 1e-4 of
+        the speed, nodal values alternate between vertex and mid-edge nodes."""
+        if self._patch is None:
+            Q = fem.VectorFunctionSpace(self.problem.msh, ("DG", 0), dim=6)
+            self._patch = (Q, compat.create_form(self.forms.patch_form(Q)))
+        Q, form = self._patch
+        b = compat.assemble_vector_new(form)
+        owned = Q.dofmap.index_map.size_local
+        sums = b.array_r.reshape(-1, 6)[:owned]
+        b.destroy()
+        rows = sums[sums[:, 0] > 0.0]
+        means = rows[:, 1:] / rows[:, :1]
+        p_n, p_t, slip, x, y = means.T
+        hit = p_n > 0.0
+        body = self.problem.body.motion(self.problem.u_force, self.problem.v_force)
+        nu = self.scene.friction.regularisation_velocity
+        stick = np.abs(slip) < stick_velocity(nu)
+        local = np.column_stack([x - body.centre[0], y, p_n, p_t, slip, stick])[hit]
+        gathered = self.comm.gather(local, root=0)
+        if self.comm.rank != 0:
+            return None
+        rows = np.vstack(gathered)
+        return rows[np.argsort(rows[:, 0])]
+
     def update_fields(self) -> None:
         """The displacement and the particle velocity (ground frame) into the problem's
         u_force, v_force, where its diagnostics (forces, patch rows, rigid body) read them."""
