@@ -253,3 +253,16 @@ def test_spinning_annulus_is_the_corotating_spectrum_shifted():
         checked += 1
     print(f"spinning annulus: {checked} modes, worst relative mismatch {worst:.2e}")
     assert checked >= 6 and worst <= 1e-5
+
+
+def test_a_moment_friction_cannot_transmit_has_no_steady_state(tmp_path, capsys):
+    """M above kappa F_N h (1450 N m/m here): the search saturates the friction and says so;
+    exit status 3, steady.json records converged = false."""
+    from fenics_rolling.steady import commands
+
+    scene = load_scene(None, STEADY + ["steady.moment=2000"])
+    code = commands.steady(scene, str(tmp_path / "out"), progress=False)
+    assert code == 3
+    assert "no steady state" in capsys.readouterr().err
+    if MPI.COMM_WORLD.rank == 0:
+        assert json.loads((tmp_path / "out" / "steady.json").read_text())["converged"] is False

@@ -38,6 +38,8 @@ LOAD_STEPS = (0.25, 0.5, 1.0)
 
 #: The search for Omega changes it by at most this fraction of |Omega| + v/R per step.
 MAX_RATE_STEP = 0.02
+#: |F_T/F_N| above this times kappa: the friction is saturated (the creep curve is flat).
+SATURATED = 0.995
 #: Newton's residual tolerance is this times solver.force_tolerance times the weight.
 TOLERANCE_FACTOR = 1e-3
 
@@ -286,6 +288,15 @@ class SteadySolver:
             self.at(om, v)
             m = self.summary()
             f = measure(m) - target
+            kappa = self.scene.friction.coefficient
+            if bracket is None and abs(m["friction_ratio"]) > SATURATED * kappa \
+                    and abs(f) >= abs(prev[1]) * (1.0 - 1e-3):
+                raise NoSteadyState(
+                    f"steady: no steady state: the friction is saturated (F_T/F_N = "
+                    f"{m['friction_ratio']:.4f}, kappa = {kappa:g}) at {f + target:.6g}, short of"
+                    f" the target {target:.6g}: a moment above what friction can transmit, "
+                    f"about kappa F_N h = {kappa * m['normal_force'] * m['centre_height']:.6g}, "
+                    "has no steady state (the wheel spins up)")
             if bracket is not None:
                 (a, fa), (b, fb) = bracket
                 if f * fb < 0.0:
