@@ -20,6 +20,12 @@ deformation). With w = (-Y_2, Y_1) and the derivative along the rotation D f = (
   against the support (the transient model's ``contact_traction``, given the velocity V), the
   axle loads on the hub (``loads.hub_traction``), gravity: the transient model's own terms.
 
+- the friction's test function is upwinded along the tread, du + tau Omega D du with
+  tau = ``UPWIND`` h_t / (2 |Omega| R) (h_t = mesh.tread_size): in the stick zone the friction
+  is a dashpot 2 kappa p_n / (pi nu) on s, a first-order transport along the tread ~1e4 times
+  stiffer than the tyre, and Galerkin's stick zone oscillates from mesh to mesh. The
+  upwinding's own dissipation, O(h), is a measure of its own (``upwind_power``).
+
 Steady rolling is u_t = u_tt = 0: then only the centrifugal term and D are new. The time
 derivatives are kept (as Functions that are zero in the steady state) so that the same residual
 differentiates into the matrices of the linearised motion: K = dR/du, C = dR/du_t, M = dR/du_tt
@@ -35,7 +41,8 @@ from dolfinx import fem
 from fenics_rolling.physics import contact, forms, kinematics, loads, materials
 
 
-#: factor on the streamline upwinding of the friction (0: Galerkin)
+#: Factor on the streamline upwinding of the friction (0: Galerkin). 0.5 and 2 gave F_T 3151
+#: and 2800 N/m against 3047 at 1 (1 % overspin, h_t = 1 cm), all converging with h.
 UPWIND = 1.0
 
 

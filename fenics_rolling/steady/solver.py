@@ -8,8 +8,14 @@ gauge conditions fix them: the horizontal displacement of the topmost and the bo
 node is zero (the axle stays at the frame's origin, and the hub's mean rotation is zero); F_Z
 and M are their multipliers. So with the slip as input (v and Omega given) F_Z and M are
 outputs: F_Z = -F_T is the axle force a steady state needs, M the moment that drives it. With
-the moment as input, Omega is found by a secant on M(Omega); with the slip ratio as input, by a
-secant on the ratio.
+the moment or the slip ratio as input, Omega is found by a bracketed search on M(Omega) or on
+the ratio (``_secant``); a moment that saturates the friction has no steady state.
+
+The tolerance is ``TOLERANCE_FACTOR`` times a time step's: in the stick zone p_t follows
+s / nu with s ~ 1e-4 of the speed, so a residual at the transient's tolerance left F_T uncertain
+by 1e-4 (partitions disagreed by that much). The gauge nodes are chosen alike on every
+partition (a tie of two nodes at the same height broken by x): on the mesh the relabelling is
+not exactly free, and another gauge node moved F_T by 1e-4 too.
 
 Newton on the bordered system [[J, B], [C^T, 0]] (B = dR/d(F_Z, M), C the two gauge rows): J is
 singular (at Omega = 0 the horizontal shift is free), so the gauge rows are added to it as a
@@ -34,8 +40,6 @@ from fenics_rolling.steady.forms import SteadyForms
 
 #: Load factors of the static solve that starts every continuation (Omega = v = 0).
 LOAD_STEPS = (0.25, 0.5, 1.0)
-
-
 #: The search for Omega changes it by at most this fraction of |Omega| + v/R per step.
 MAX_RATE_STEP = 0.02
 #: |F_T/F_N| above this times kappa: the friction is saturated (the creep curve is flat).
