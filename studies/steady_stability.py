@@ -142,15 +142,18 @@ def figures(rows, out):
         for i, r in enumerate(sel):
             ax[1, 0].annotate(f"{r[column]:g}", (i, r["pitch_real"]), fontsize=7)
     ax[1, 0].set(xlabel="case in group", ylabel="Re lambda (1/s)", title="nu, tau, kappa")
-    check = [r for r in rows if r["group"] == "check" and r["status"] == "ok"]
-    ax[1, 1].plot([r["tracked_real"] for r in check], [r["tracked_frequency_hz"] for r in check],
-                  "o")
-    for r in check:
-        ax[1, 1].annotate(r["case"], (r["tracked_real"], r["tracked_frequency_hz"]), fontsize=6)
-    ax[1, 1].axvline(0.0, c="k", lw=0.5)
-    ax[1, 1].set(xlabel="Re lambda (1/s)", ylabel="Hz", title="growing modes: h and nu checks")
-    for a in ax.flat:
-        a.legend(fontsize=7) if a.get_legend_handles_labels()[0] else None
+    tracked = {}
+    for r in rows:
+        if r["status"] == "ok" and not math.isnan(r.get("tracked_real", math.nan)):
+            key = f"v {r['speed']:g}, e {r['overspin']:g}" + "".join(
+                f", {k} {x:g}" for k, x in r["extra"].items())
+            tracked.setdefault(key, []).append((r["tread_size"], r["tracked_real"]))
+    for key, points in tracked.items():
+        ax[1, 1].plot(*zip(*sorted(points)), "o-", label=key)
+    ax[1, 1].axhline(0.0, c="k", lw=0.5)
+    ax[1, 1].set(xlabel="tread element size (m)", ylabel="Re lambda (1/s), tracked mode",
+                 title="growing modes on finer meshes")
+    [a.legend(fontsize=7) for a in ax.flat if a.get_legend_handles_labels()[0]]
     fig.tight_layout()
     fig.savefig(out / "stability_mesh_parameters.png", dpi=110)
     fig, ax = plt.subplots(1, 2, figsize=(12, 5))
@@ -178,14 +181,14 @@ def main(argv=None) -> int:
     parser = Parser(prog=PROG, description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="results/steady_stability")
     parser.add_argument("--force", action="store_true", help="write into a non-empty --out")
-    parser.add_argument("--quick", action="store_true", help="a short version (~5 min)")
+    parser.add_argument("--quick", action="store_true", help="a short version (16 cases, ~3.5 min)")
     parser.add_argument("--modes", type=int, default=8, help="modes per spectrum (default 8)")
     parser.add_argument("--set", action="append", default=[], dest="overrides",
                         metavar="SECTION.KEY=VALUE", help="an override for every case")
     args = parser.parse_args(argv)
     if args.modes < 4:
         parser.error(f"--modes {args.modes}: must be >= 4")
-    try:
+    try:                                                     # a bad --set: one line, exit 2
         load_scene(None, args.overrides)
     except SceneError as err:
         study.fail(PROG, f"scene error: {err}")
@@ -199,10 +202,8 @@ def main(argv=None) -> int:
                 "output.probes=[]", *(f"{KEYS[k]}={v!r}" for k, v in extra.items())]
 
     def run(name, group, points, modes=args.modes, mesh="coarse", track=None, **extra):
-        rows = chain(name, group, scene(mesh, **extra), points, modes, track)
-        for r in rows:
-            r["extra"] = extra
-        return rows
+        return [dict(r, extra=extra)
+                for r in chain(name, group, scene(mesh, **extra), points, modes, track)]
 
     rows = []
     for mesh in plan["meshes"]:
