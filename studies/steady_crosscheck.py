@@ -1,0 +1,235 @@
+"""Does the transient model tend to the steady rolling state? (``fenics_rolling.steady``)
+
+1. The steady state at the axle speed v (``--speed``) and Omega = -v/h0 (1 + ``--slip``), h0 the
+   static centre height (a driven state), in this process, serially: its moment M and axle
+   force F_Z = -F_T, a balanced load.
+2. The transient model (``fenics-rolling run``, ``--ranks`` processes) with loads.moment = M,
+   loads.axle_force = F_Z and the push time.initial_speed = v, the same mesh and material;
+   the late drive's means (last ``--late`` of the drive) against the steady values, and the
+   contact patch (p_n, p_t, slip against x - z1, averaged over the late output times) against
+   the steady patch.
+3. The matrix pencil's leading complex exponentials of F_T, v1, omega and the slip after the
+   loads' ramp, on the whole window and on sub-windows (their spread). The run uses
+   time.rho_inf = 1 by default (``--rho-inf``): generalised-alpha then has no numerical
+   dissipation (energy-conserving in the linear limit), so a fitted rate is the model's.
+4. With ``--stability``: the eigenvalues of the linearised motion about the steady state
+   (``fenics_rolling.steady.stability``, where it exists) nearest in frequency to the fitted.
+
+Outputs in ``--out``: crosscheck.json, timeseries.png (F_T, slip, omega against the steady
+values, with the fit), patch.png, and the transient's run folder ``run/``. ``--run DIR``
+reuses a finished run folder of the same loads instead of running one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+from fenics_rolling import run_folder, study  # study first: its ENV is the clean environment
+
+try:
+    from fenics_rolling.steady import crosscheck as xc
+except ImportError:     # run with another checkout's fenics_rolling first (for its stability)
+    import importlib.util
+
+    _spec = importlib.util.spec_from_file_location(
+        "crosscheck", pathlib.Path(__file__).resolve().parents[1] / "fenics_rolling" / "steady"
+        / "crosscheck.py")
+    xc = importlib.util.module_from_spec(_spec)
+    _spec.loader.exec_module(xc)
+
+PROG = "steady_crosscheck"
+MESH = ("mesh.size=0.02", "mesh.tread_size=0.01")
+FIT_SIGNALS = ("tangential_force", "v1", "omega", "slip_velocity")
+
+
+def arguments() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    p.add_argument("--speed", type=float, default=1.0, help="axle speed v (m/s), 1")
+    p.add_argument("--slip", type=float, default=0.005,
+                   help="Omega = -v/h0 (1 + SLIP): 0.005 (F_T/F_N ~ 0.43 on the default wheel)")
+    p.add_argument("--radius", type=float, default=None,
+                   help="h0 in the Omega above (m); default: the static centre height")
+    p.add_argument("--set", action="append", default=[], dest="overrides",
+                   help="scene override for both models (default the coarse mesh "
+                        + " ".join(MESH) + ")")
+    p.add_argument("--drive-time", type=float, default=1.0)
+    p.add_argument("--dt", type=float, default=1e-3)
+    p.add_argument("--rho-inf", type=float, default=1.0)
+    p.add_argument("--late", type=float, default=0.4, help="fraction of the drive averaged")
+    p.add_argument("--fit-start", type=float, default=0.06,
+                   help="the fit starts this long (s) after the drive's start (the ramp: 0.05)")
+    p.add_argument("--windows", type=int, default=3)
+    p.add_argument("--ranks", type=int, default=2)
+    p.add_argument("--run", default=None, help="reuse this finished run folder")
+    p.add_argument("--stability", type=int, default=0, metavar="MODES",
+                   help="compare the fits with this many eigenvalues of "
+                        "fenics_rolling.steady.stability (where it exists)")
+    p.add_argument("--out", default="results/steady_crosscheck")
+    p.add_argument("--force", action="store_true")
+    return p
+
+
+def steady(overrides, speed, slip, radius=None):
+    from mpi4py import MPI
+
+    from fenics_rolling.scene import load_scene
+    from fenics_rolling.steady.solver import SteadySolver
+
+    clock = {}
+    start = time.perf_counter()
+    solver = SteadySolver(load_scene(None, overrides), MPI.COMM_SELF)
+    clock["build"] = time.perf_counter() - start
+    solver.static()
+    h0 = solver.summary()["centre_height"]
+    clock["static"] = time.perf_counter() - start - clock["build"]
+    omega = -speed / (radius or h0) * (1.0 + slip)
+    solver.at(omega, speed)
+    clock["at"] = time.perf_counter() - start - clock["build"] - clock["static"]
+    summary = solver.summary()
+    clock["total"] = time.perf_counter() - start
+    return solver, summary, solver.problem.patch_rows(), dict(static_height=h0, Omega=omega,
+                                                             timings=clock)
+
+
+def uniform(t, y, dt):
+    """y on the uniform grid of step dt from t[0] (the run's steps after a halving land on it)."""
+    grid = t[0] + dt * np.arange(int(round((t[-1] - t[0]) / dt)) + 1)
+    return grid, np.interp(grid, t, y)
+
+
+def figures(out, series, st, fits, patch_t, patch_s, grid, window):
+    plt = study.pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    for ax, col, key, label in zip(axes, ("tangential_force", "slip_velocity", "omega"),
+                                   ("tangential_force", "slip_velocity",
+                                    "rigid_body_angular_velocity"),
+                                   ("F_T (N/m)", "slip s (m/s)", "omega (rad/s)")):
+        t, y = xc.drive(series, col)
+        ax.plot(t, y, lw=0.8, label="transient")
+        ax.axhline(st[key], color="k", ls="--", lw=1, label="steady")
+        if col in fits:
+            tf = np.linspace(*fits[col]["window"], 2000)
+            ax.plot(tf, xc.reconstruct(fits[col]["model"], tf), "r", lw=0.6, alpha=0.7,
+                    label="matrix pencil fit")
+        ax.axvspan(*window, color="0.9", zorder=0)
+        ax.set_ylabel(label)
+    axes[0].legend(loc="lower right", fontsize=8)
+    axes[0].set_ylim(0.0, 1.3 * max(st["tangential_force"], 1.0))
+    axes[-1].set_xlabel("t (s); shaded: the late window averaged")
+    fig.tight_layout()
+    fig.savefig(out / "timeseries.png", dpi=120)
+    plt.close(fig)
+    fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+    for ax, name, label in zip(axes, xc.PROFILES, ("p_n (Pa)", "p_t (Pa)", "slip (m/s)")):
+        ax.plot(grid * 1e3, patch_s[name], "k--", label="steady")
+        ax.plot(grid * 1e3, patch_t[name], label=f"transient, mean of {patch_t['times']} "
+                                                 "late outputs")
+        ax.set_ylabel(label)
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("x - z1 (mm)")
+    fig.tight_layout()
+    fig.savefig(out / "patch.png", dpi=120)
+    plt.close(fig)
+
+
+def eigen_comparison(solver, fits, modes):
+    """The fitted terms against the eigenvalues of ``fenics_rolling.steady.stability``
+    (``modes`` nearest its default target), nearest in frequency (``nearest_eigenvalues``)."""
+    from fenics_rolling.steady import stability
+
+    start = time.perf_counter()
+    modal, shares, rigid = stability.spectrum(solver, modes)
+    out = {"time": time.perf_counter() - start, "source": stability.__file__,
+           "tolerance": {"frequency": 0.02, "rate": 0.25},
+           "eigenvalues": [{"re": e.value.real, "im": e.value.imag, "rigid_share": sh,
+                            "error": e.error} for e, sh in zip(modal, shares)]}
+    out["modes"] = xc.nearest_eigenvalues(fits, [e.value for e in modal], frequency_tol=0.02,
+                                          rate_tol=0.25)
+    return out
+
+
+def main(argv=None) -> int:
+    args = arguments().parse_args(argv)
+    overrides = list(MESH) + list(args.overrides)
+    study.check_scenes(PROG, overrides, {})
+    out = study.prepare_out(PROG, args.out, args.force, owned=("run",))
+    solver, st, rows, info = steady(overrides, args.speed, args.slip, args.radius)
+    print(f"steady: M = {st['moment']:.6g} N m/m, F_Z = {st['axle_force']:.6g} N/m, "
+          f"F_T/F_N = {st['friction_ratio']:.4f}, s = {st['slip_velocity']:.4g} m/s "
+          f"({info['timings']['total']:.1f} s)", flush=True)
+    loads = [f"loads.moment={st['moment']!r}", f"loads.axle_force={st['axle_force']!r}",
+             f"time.initial_speed={args.speed!r}", f"time.drive_time={args.drive_time!r}",
+             f"time.dt={args.dt!r}", f"time.rho_inf={args.rho_inf!r}", "output.every=1",
+             "solver.max_iterations=40"]
+    folder = pathlib.Path(args.run) if args.run else out / "run"
+    if args.run is None:
+        case = study.run_case(overrides + loads, folder, ranks=args.ranks)
+        if not case.completed:
+            study.fail(PROG, f"the transient run {case.status}: {case.last_error}")
+        wall = case.wall_time
+    else:
+        wall = math.nan
+    meta = run_folder.read_json(folder / "run.json")
+    series = run_folder.read_csv(folder / "timeseries.csv")
+    mean, std, drift, window = xc.late_means(series, args.late)
+    rel = xc.relative(st, mean)
+    resistance = {"steady": st["moment"] - st["tangential_force"] * st["centre_height"],
+                  "transient": xc.rolling_resistance(series, window[0], st["moment"],
+                                                     solver.scene.bedding.level)}
+    patch = run_folder.read_csv(folder / "patch.csv", text_columns=())
+    grid = np.linspace(1.3 * rows[:, 2].min(), 1.3 * rows[:, 2].max(), 400)
+    pt, ps = xc.patch_profiles(patch, window[0], grid), xc.steady_profiles(rows, grid)
+    inside = (grid >= ps["rear"]) & (grid <= ps["front"])
+    patch_cmp = {name: xc.profile_difference(ps[name], pt[name], inside if name == "slip"
+                                             else None) for name in xc.PROFILES}
+    patch_cmp.update({f"{k}_{w}": d[k] for k in ("front", "rear", "node_stick_fraction")
+                      for w, d in (("steady", ps), ("transient", pt))})
+    t_drive, _ = xc.drive(series, "t")
+    fits = {}
+    for name in FIT_SIGNALS:
+        t, y = xc.drive(series, name)
+        tu, yu = uniform(t, y, args.dt)
+        fits[name] = xc.fit_decay(tu, yu, t_drive[0] + args.fit_start, tu[-1],
+                                  windows=args.windows)
+    result = {"scene_overrides": overrides, "transient_overrides": loads,
+              "steady": st, "steady_input": info, "late_window": window,
+              "transient_late_mean": mean, "transient_late_std": std, "transient_late_drift": drift, "relative": rel,
+              "rolling_resistance_moment": resistance,
+              "patch": patch_cmp, "fits": fits,
+              "timings": {"steady": info["timings"], "transient_wall": wall,
+                          "transient_run_json": meta.get("timings", {}),
+                          "transient_steps": meta.get("stats", {}).get("steps")}}
+    if args.stability:
+        result["stability"] = eigen_comparison(solver, fits, args.stability)
+    (out / "crosscheck.json").write_text(json.dumps(result, indent=1, default=float))
+    figures(out, series, st, fits, pt, ps, grid, window)
+    for col, key in xc.COMPARED.items():
+        print(f"  {col:18s} steady {st[key]:+.6g}  transient {mean[col]:+.6g} "
+              f"(std {std[col]:.3g}, drift {drift[col]:+.3g}/s)  rel {rel[col]:+.3e}")
+    print(f"  rolling resistance M - F_T h: steady {resistance['steady']:.4g}, transient "
+          f"{resistance['transient']:.4g} N m/m")
+    print("  patch rel L2: " + ", ".join(f"{k} {patch_cmp[k]:.3f}" for k in xc.PROFILES))
+    for name, fit in fits.items():
+        terms = "; ".join(f"{m['re']:+.2f}{m['im']:+.1f}i ({m['share']:.2f})"
+                          for m in fit["main_terms"][:3])
+        d = fit["dominant_followed"]
+        print(f"  fit {name:16s} {terms}   sub-windows: re {d.get('re_mean', math.nan):+.2f}"
+              f" ± {d['re_std']:.2f}, im {d.get('im_mean', math.nan):.1f} ± {d['im_std']:.1f}")
+    for name, rows in result.get("stability", {}).get("modes", {}).items():
+        for r in rows:
+            print(f"  eig {name:16s} fit {complex(*r['fitted']):.4g}  eig "
+                  f"{complex(*r['eigenvalue']):.4g}  d_f {r['frequency_difference']:.2e} "
+                  f"d_re {r['rate_difference']:.2e}  {'agree' if r['agree'] else 'DIFFER'}")
+    print(f"{PROG}: crosscheck.json, timeseries.png, patch.png in {out}/")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
