@@ -189,23 +189,32 @@ def main(argv=None) -> int:
     inside = (grid >= ps["rear"]) & (grid <= ps["front"])
     patch_cmp = {name: xc.profile_difference(ps[name], pt[name], inside if name == "slip"
                                              else None) for name in xc.PROFILES}
+    # the traction's running integral from the rear edge: blind to node-to-node wiggles
+    cum = {n: np.concatenate([[0.0], np.cumsum(0.5 * (d["traction"][1:] + d["traction"][:-1])
+                                               * np.diff(grid))]) for n, d in (("s", ps),
+                                                                              ("t", pt))}
+    patch_cmp["traction_running_integral"] = xc.profile_difference(cum["s"], cum["t"])
     patch_cmp.update({f"{k}_{w}": d[k] for k in ("front", "rear", "node_stick_fraction")
                       for w, d in (("steady", ps), ("transient", pt))})
     t_drive, _ = xc.drive(series, "t")
-    fits = {}
+    fits, run_time = {}, meta["scene"]["time"]      # the run's own step (with --run too)
     for name in FIT_SIGNALS:
         t, y = xc.drive(series, name)
-        tu, yu = uniform(t, y, args.dt)
+        tu, yu = uniform(t, y, run_time["dt"])
         fits[name] = xc.fit_decay(tu, yu, t_drive[0] + args.fit_start, tu[-1],
                                   windows=args.windows)
     result = {"scene_overrides": overrides, "transient_overrides": loads,
               "steady": st, "steady_input": info, "late_window": window,
-              "transient_late_mean": mean, "transient_late_std": std, "transient_late_drift": drift, "relative": rel,
+              "transient_late_mean": mean, "transient_late_std": std,
+              "transient_late_drift": drift, "relative": rel,
               "rolling_resistance_moment": resistance,
               "patch": patch_cmp, "fits": fits,
               "timings": {"steady": info["timings"], "transient_wall": wall,
                           "transient_run_json": meta.get("timings", {}),
-                          "transient_steps": meta.get("stats", {}).get("steps")}}
+                          "transient_steps": meta.get("newton", {}).get("steps"),
+                          "transient_processes": meta.get("processes"),
+                          "transient_dofs": meta.get("dofs")},
+              "transient_time": run_time}
     if args.stability:
         result["stability"] = eigen_comparison(solver, fits, args.stability)
     (out / "crosscheck.json").write_text(json.dumps(result, indent=1, default=float))
@@ -215,7 +224,8 @@ def main(argv=None) -> int:
               f"(std {std[col]:.3g}, drift {drift[col]:+.3g}/s)  rel {rel[col]:+.3e}")
     print(f"  rolling resistance M - F_T h: steady {resistance['steady']:.4g}, transient "
           f"{resistance['transient']:.4g} N m/m")
-    print("  patch rel L2: " + ", ".join(f"{k} {patch_cmp[k]:.3f}" for k in xc.PROFILES))
+    print("  patch rel L2: " + ", ".join(f"{k} {patch_cmp[k]:.3f}" for k in
+                                         (*xc.PROFILES, "traction_running_integral")))
     for name, fit in fits.items():
         terms = "; ".join(f"{m['re']:+.2f}{m['im']:+.1f}i ({m['share']:.2f})"
                           for m in fit["main_terms"][:3])

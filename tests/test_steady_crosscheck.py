@@ -1,0 +1,63 @@
+"""The transient model driven by a steady state's balanced loads tends to that state
+(``fenics_rolling.steady.crosscheck``; the full study is ``studies/steady_crosscheck.py``).
+
+The steady state of a driven wheel on the suite's coarse mesh gives M and F_Z = -F_T; the
+transient model, pushed to the same speed and driven by them, oscillates about a rolling
+state that decays (the 16 Hz fore-aft/rotation mode of the wheel on its tyre and the sticking
+contact) and carries the steady F_T: F_T can equal
+-F_Z on average only if the wheel does not accelerate, which needs the moment M - F_T h that
+the steady solver computed (the rolling resistance) to hold in the transient model as well.
+Measured (study, mesh 0.02/0.01, 1 s at 1 ms, rho_inf = 1): F_T to 4e-4, the rolling
+resistance moment to 7 %, the slip to 25 % (the steady's coarse-tread upwinding; it moves
+toward the transient's with refinement), the 16 Hz rate to 2 % of the eigenvalue. This test:
+the suite's coarser tread (0.02 m), 0.3 s at 2 ms; ~45 s with a cold JIT, ~20 s warm.
+"""
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from conftest import COARSE, simulation
+from fenics_rolling.scene import load_scene
+from fenics_rolling.steady import crosscheck as xc
+from fenics_rolling.steady.solver import SteadySolver
+
+SPEED, OVERSPIN = 1.0, 0.005
+#: The transient's settle, drive and step (the drive: ~4 periods of the 16 Hz mode after the
+#: loads' 0.05 s ramp).
+RUN = ["time.settle_time=0.1", "time.drive_time=0.3", "time.dt=2e-3", "time.rho_inf=1.0",
+       "solver.max_iterations=40"]
+
+pytestmark = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial (the study: 2 ranks)")
+
+
+def test_transient_tends_to_the_steady_state():
+    solver = SteadySolver(load_scene(None, COARSE), MPI.COMM_WORLD)
+    solver.static()
+    height = solver.summary()["centre_height"]
+    solver.at(-SPEED / height * (1.0 + OVERSPIN), SPEED)
+    st = solver.summary()
+    assert 0.2 < st["friction_ratio"] < 0.6          # driven, far from saturation
+    sim = simulation(*RUN, f"loads.moment={st['moment']!r}",
+                     f"loads.axle_force={st['axle_force']!r}", f"time.initial_speed={SPEED}")
+    sim.run()
+    series = {k: np.array([r[k] for r in sim.rows]) for k in ("t", "tangential_force",
+                                                               "slip_velocity", "v1", "z2")}
+    series["phase"] = np.array([r["phase"] for r in sim.rows])
+    for column in ("normal_force", "omega", "contact_length", "stick_fraction",
+                   "slip_ratio", "friction_ratio"):
+        series[column] = np.array([r[column] for r in sim.rows])
+    mean, std, drift, window = xc.late_means(series, 0.5)
+    rel = xc.relative(st, mean)
+    # measured: F_T -2.0e-3, F_N -7e-5, v1 -1.9e-3, slip ratio 0.52, std 29 vs 40 N/m
+    assert abs(rel["tangential_force"]) < 5e-3
+    assert abs(rel["normal_force"]) < 2e-3
+    assert abs(rel["v1"]) < 5e-3
+    # the transient creeps less than the steady solver on a coarse tread (its upwinded stick
+    # zone: first order in the tread's element size; 0.75 at 0.01 m, 0.52 here at 0.02 m)
+    assert 0.3 < mean["slip_velocity"] / st["slip_velocity"] < 1.0
+    # the oscillation about the state decays: the late half's F_T fluctuation below the
+    # fluctuation just after the loads' ramp
+    t, f = xc.drive(series, "tangential_force")
+    early = (t > t[0] + 0.06) & (t < window[0])
+    assert std["tangential_force"] < 0.9 * np.std(f[early])
