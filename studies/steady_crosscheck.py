@@ -29,20 +29,27 @@ import pathlib
 import sys
 import time
 
-import numpy as np
-
 from fenics_rolling import run_folder, study  # study first: its ENV is the clean environment
 
-try:
-    from fenics_rolling.steady import crosscheck as xc
-except ImportError:     # run with another checkout's fenics_rolling first (for its stability)
+
+
+def _local(name):
+    """fenics_rolling.steady.<name> of this checkout, also when another checkout's
+    fenics_rolling comes first on the path (run so for its steady.stability)."""
+    import importlib
     import importlib.util
 
-    _spec = importlib.util.spec_from_file_location(
-        "crosscheck", pathlib.Path(__file__).resolve().parents[1] / "fenics_rolling" / "steady"
-        / "crosscheck.py")
-    xc = importlib.util.module_from_spec(_spec)
-    _spec.loader.exec_module(xc)
+    try:
+        return importlib.import_module(f"fenics_rolling.steady.{name}")
+    except ImportError:
+        path = pathlib.Path(__file__).resolve().parents[1] / "fenics_rolling" / "steady"
+        spec = importlib.util.spec_from_file_location(name, path / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+
+
+xc, fits_ = _local("crosscheck"), _local("crosscheck_fits")
 
 PROG = "steady_crosscheck"
 MESH = ("mesh.size=0.02", "mesh.tread_size=0.01")
@@ -98,47 +105,6 @@ def steady(overrides, speed, slip, radius=None):
                                                              timings=clock)
 
 
-def uniform(t, y, dt):
-    """y on the uniform grid of step dt from t[0] (the run's steps after a halving land on it)."""
-    grid = t[0] + dt * np.arange(int(round((t[-1] - t[0]) / dt)) + 1)
-    return grid, np.interp(grid, t, y)
-
-
-def figures(out, series, st, fits, patch_t, patch_s, grid, window):
-    plt = study.pyplot()
-    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    for ax, col, key, label in zip(axes, ("tangential_force", "slip_velocity", "omega"),
-                                   ("tangential_force", "slip_velocity",
-                                    "rigid_body_angular_velocity"),
-                                   ("F_T (N/m)", "slip s (m/s)", "omega (rad/s)")):
-        t, y = xc.drive(series, col)
-        ax.plot(t, y, lw=0.8, label="transient")
-        ax.axhline(st[key], color="k", ls="--", lw=1, label="steady")
-        if col in fits:
-            tf = np.linspace(*fits[col]["window"], 2000)
-            ax.plot(tf, xc.reconstruct(fits[col]["model"], tf), "r", lw=0.6, alpha=0.7,
-                    label="matrix pencil fit")
-        ax.axvspan(*window, color="0.9", zorder=0)
-        ax.set_ylabel(label)
-    axes[0].legend(loc="lower right", fontsize=8)
-    axes[0].set_ylim(0.0, 1.3 * max(st["tangential_force"], 1.0))
-    axes[-1].set_xlabel("t (s); shaded: the late window averaged")
-    fig.tight_layout()
-    fig.savefig(out / "timeseries.png", dpi=120)
-    plt.close(fig)
-    fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
-    for ax, name, label in zip(axes, xc.PROFILES, ("p_n (Pa)", "p_t (Pa)", "slip (m/s)")):
-        ax.plot(grid * 1e3, patch_s[name], "k--", label="steady")
-        ax.plot(grid * 1e3, patch_t[name], label=f"transient, mean of {patch_t['times']} "
-                                                 "late outputs")
-        ax.set_ylabel(label)
-    axes[0].legend(fontsize=8)
-    axes[-1].set_xlabel("x - z1 (mm)")
-    fig.tight_layout()
-    fig.savefig(out / "patch.png", dpi=120)
-    plt.close(fig)
-
-
 def eigen_comparison(solver, fits, modes):
     """The fitted terms against the eigenvalues of ``fenics_rolling.steady.stability``
     (``modes`` nearest its default target), nearest in frequency (``nearest_eigenvalues``)."""
@@ -150,7 +116,7 @@ def eigen_comparison(solver, fits, modes):
            "tolerance": {"frequency": 0.02, "rate": 0.25},
            "eigenvalues": [{"re": e.value.real, "im": e.value.imag, "rigid_share": sh,
                             "error": e.error} for e, sh in zip(modal, shares)]}
-    out["modes"] = xc.nearest_eigenvalues(fits, [e.value for e in modal], frequency_tol=0.02,
+    out["modes"] = fits_.nearest_eigenvalues(fits, [e.value for e in modal], frequency_tol=0.02,
                                           rate_tol=0.25)
     return out
 
@@ -184,26 +150,20 @@ def main(argv=None) -> int:
                   "transient": xc.rolling_resistance(series, window[0], st["moment"],
                                                      solver.scene.bedding.level)}
     patch = run_folder.read_csv(folder / "patch.csv", text_columns=())
-    grid = np.linspace(1.3 * rows[:, 2].min(), 1.3 * rows[:, 2].max(), 400)
-    pt, ps = xc.patch_profiles(patch, window[0], grid), xc.steady_profiles(rows, grid)
-    inside = (grid >= ps["rear"]) & (grid <= ps["front"])
-    patch_cmp = {name: xc.profile_difference(ps[name], pt[name], inside if name == "slip"
-                                             else None) for name in xc.PROFILES}
-    # the traction's running integral from the rear edge: blind to node-to-node wiggles
-    cum = {n: np.concatenate([[0.0], np.cumsum(0.5 * (d["traction"][1:] + d["traction"][:-1])
-                                               * np.diff(grid))]) for n, d in (("s", ps),
-                                                                              ("t", pt))}
-    patch_cmp["traction_running_integral"] = xc.profile_difference(cum["s"], cum["t"])
-    patch_cmp.update({f"{k}_{w}": d[k] for k in ("front", "rear", "node_stick_fraction")
-                      for w, d in (("steady", ps), ("transient", pt))})
+    patch_cmp, grid, pt, ps = xc.compare_patch(rows, patch, window[0])
     t_drive, _ = xc.drive(series, "t")
     fits, run_time = {}, meta["scene"]["time"]      # the run's own step (with --run too)
     for name in FIT_SIGNALS:
         t, y = xc.drive(series, name)
-        tu, yu = uniform(t, y, run_time["dt"])
-        fits[name] = xc.fit_decay(tu, yu, t_drive[0] + args.fit_start, tu[-1],
+        tu, yu = fits_.uniform(t, y, run_time["dt"])
+        fits[name] = fits_.fit_decay(tu, yu, t_drive[0] + args.fit_start, tu[-1],
                                   windows=args.windows)
-    result = {"scene_overrides": overrides, "transient_overrides": loads,
+    # the Lagrangian mesh's forcing: tread elements passing the contact, omega N_el / (2 pi)
+    elements = len(solver.problem.tread_nodes()[1]) // solver.scene.mesh.degree
+    passing = st["rigid_body_angular_velocity"] * elements / (2 * math.pi)
+    fits_.element_passing(fits, passing)
+    result = {"scene_overrides": overrides, "element_passing_hz": passing,
+              "transient_overrides": loads,
               "steady": st, "steady_input": info, "late_window": window,
               "transient_late_mean": mean, "transient_late_std": std,
               "transient_late_drift": drift, "relative": rel,
@@ -218,25 +178,36 @@ def main(argv=None) -> int:
     if args.stability:
         result["stability"] = eigen_comparison(solver, fits, args.stability)
     (out / "crosscheck.json").write_text(json.dumps(result, indent=1, default=float))
-    figures(out, series, st, fits, pt, ps, grid, window)
+    xc.figures(out, series, st, fits, pt, ps, grid, window, fits_.reconstruct)
     for col, key in xc.COMPARED.items():
         print(f"  {col:18s} steady {st[key]:+.6g}  transient {mean[col]:+.6g} "
               f"(std {std[col]:.3g}, drift {drift[col]:+.3g}/s)  rel {rel[col]:+.3e}")
+    print(f"  element passing {passing:.2f} Hz ({elements} tread elements)")
     print(f"  rolling resistance M - F_T h: steady {resistance['steady']:.4g}, transient "
           f"{resistance['transient']:.4g} N m/m")
     print("  patch rel L2: " + ", ".join(f"{k} {patch_cmp[k]:.3f}" for k in
                                          (*xc.PROFILES, "traction_running_integral")))
     for name, fit in fits.items():
-        terms = "; ".join(f"{m['re']:+.2f}{m['im']:+.1f}i ({m['share']:.2f})"
-                          for m in fit["main_terms"][:3])
+        terms = "; ".join(f"{m['re']:+.2f}{m['im']:+.1f}i ({m['share']:.2f}"
+                          + (f", {m['element_passing_harmonic']} x passing" if
+                             m["element_passing_harmonic"] else "") + ")"
+                          for m in fit["main_terms"][:4])
         d = fit["dominant_followed"]
-        print(f"  fit {name:16s} {terms}   sub-windows: re {d.get('re_mean', math.nan):+.2f}"
+        lead = fit["leading_without_passing"]
+        print(f"  fit {name:16s} {terms}   leading (no passing): "
+              + (f"{lead['re']:+.2f}{lead['im']:+.1f}i" if lead else "none"))
+        print(f"      {'':16s} dominant over windows: re {d.get('re_mean', math.nan):+.2f}"
               f" ± {d['re_std']:.2f}, im {d.get('im_mean', math.nan):.1f} ± {d['im_std']:.1f}")
     for name, rows in result.get("stability", {}).get("modes", {}).items():
         for r in rows:
             print(f"  eig {name:16s} fit {complex(*r['fitted']):.4g}  eig "
                   f"{complex(*r['eigenvalue']):.4g}  d_f {r['frequency_difference']:.2e} "
                   f"d_re {r['rate_difference']:.2e}  {'agree' if r['agree'] else 'DIFFER'}")
+    for name, fit in fits.items():
+        if fit["element_passing_terms"]:
+            print(f"  element passing in {name}: " + "; ".join(
+                f"{e['harmonic']}x {e['re']:+.2f}{e['im']:+.1f}i ({e['share']:.3f})"
+                for e in fit["element_passing_terms"]))
     print(f"{PROG}: crosscheck.json, timeseries.png, patch.png in {out}/")
     return 0
 

@@ -11,10 +11,8 @@ speed, the transient model should tend to the same state, or oscillate about it.
 - ``patch_profiles``, ``profile_difference``: the contact patch (p_n, p_t, slip against
   x - z1), the transient's averaged over its last output times on a common grid, and the
   relative L2 difference of two profiles there;
-- ``fit_decay``: the leading complex exponentials of a signal after the push (matrix pencil,
-  ``post.exponentials``), on the whole window and on consecutive sub-windows (their spread
-  is the estimate's uncertainty).
-No dolfinx here: it reads run folders and arrays.
+- ``figures``: the time series against the steady values, and the patches.
+The fits of the oscillation are in ``crosscheck_fits``. No dolfinx here: arrays only.
 """
 
 from __future__ import annotations
@@ -23,7 +21,6 @@ import math
 
 import numpy as np
 
-from fenics_rolling.post.exponentials import fit_windows, matrix_pencil
 
 #: timeseries.csv column -> steady summary key, for the quantities compared.
 COMPARED = {"tangential_force": "tangential_force", "normal_force": "normal_force",
@@ -119,94 +116,58 @@ def profile_difference(reference: np.ndarray, other: np.ndarray, mask=None) -> f
     return float(np.linalg.norm(other - reference) / norm) if norm > 0 else math.nan
 
 
-def _rate(lam) -> dict:
-    lam = complex(lam)
-    return {"re": lam.real, "im": lam.imag, "frequency_hz": lam.imag / (2 * math.pi),
-            "damping_ratio": -lam.real / abs(lam) if lam != 0 else math.nan}
+def compare_patch(rows: np.ndarray, patch: dict, t0: float, points: int = 400):
+    """The steady patch rows against the transient's patch.csv from t0: relative L2
+    differences of the profiles (the slip's inside the steady contact), of the traction's
+    running integral from the rear (blind to node-to-node wiggles), the edges and the nodes'
+    stick fractions; and (grid, transient profiles, steady profiles) for the figure."""
+    grid = np.linspace(1.3 * rows[:, 2].min(), 1.3 * rows[:, 2].max(), points)
+    pt, ps = patch_profiles(patch, t0, grid), steady_profiles(rows, grid)
+    inside = (grid >= ps["rear"]) & (grid <= ps["front"])
+    out = {name: profile_difference(ps[name], pt[name], inside if name == "slip" else None)
+           for name in PROFILES}
+    running = [np.concatenate([[0.0], np.cumsum(0.5 * (d["traction"][1:] + d["traction"][:-1])
+                                                * np.diff(grid))]) for d in (ps, pt)]
+    out["traction_running_integral"] = profile_difference(*running)
+    out.update({f"{k}_{w}": d[k] for k in ("front", "rear", "node_stick_fraction")
+                for w, d in (("steady", ps), ("transient", pt))})
+    return out, grid, pt, ps
 
 
-def fit_decay(t: np.ndarray, y: np.ndarray, t_start: float, t_end: float, *,
-              windows: int = 3, min_frequency_hz: float = 2.0, terms: int = 4,
-              rel_tol: float = 1e-4) -> dict:
-    """The leading terms of y on [t_start, t_end] (uniform samples): the whole window's fit
-    (its ``terms`` largest-share terms of Im >= 0 and frequency >= ``min_frequency_hz``),
-    the leading rate of ``windows`` consecutive sub-windows (``fit_windows``) and of windows
-    with staggered starts (each the last 2/3 of the window from a later start)."""
-    keep = (t >= t_start - 1e-12) & (t <= t_end + 1e-12)
-    tt, yy = t[keep], y[keep]
-    dt = float(np.median(np.diff(tt)))
-    if np.ptp(np.diff(tt)) > 1e-3 * dt:
-        raise ValueError("fit_decay: the samples are not uniform (output.every=1, fixed dt)")
-    fit = matrix_pencil(yy, dt, rel_tol=rel_tol)
-    sel = (fit.rates.imag >= 0) & (fit.rates.imag / (2 * math.pi) >= min_frequency_hz)
-    by_share = np.argsort(-fit.shares[sel])[:terms]
-    main = [dict(_rate(fit.rates[sel][i]), share=float(fit.shares[sel][i]))
-            for i in by_share]
-    lead = fit.leading(min_frequency_hz, max_residual=0.2)
-    subs = fit_windows(yy, dt, windows, min_frequency_hz=min_frequency_hz, rel_tol=rel_tol)
-    staggered = []
-    for k in range(windows):
-        start = k * len(yy) // (3 * windows)
-        f = matrix_pencil(yy[start:start + 2 * len(yy) // 3], dt, rel_tol=rel_tol)
-        lam = f.leading(min_frequency_hz, max_residual=0.2)
-        staggered.append(complex(math.nan, math.nan) if lam is None else lam)
-    # the dominant term followed across the windows: nearest in frequency to the main one
-    dominant = complex(main[0]["re"], main[0]["im"]) if main else complex(math.nan, math.nan)
-    follow = []
-    for k in range(windows):
-        a = k * len(yy) // windows
-        f = matrix_pencil(yy[a:a + len(yy) // windows], dt, rel_tol=rel_tol)
-        ok = (f.rates.imag >= 0) & (f.shares >= 0.05)
-        if ok.any() and main:
-            near = f.rates[ok][np.argmin(np.abs(f.rates[ok].imag - dominant.imag))]
-            follow.append(complex(near))
-        else:
-            follow.append(complex(math.nan, math.nan))
+def figures(out, series, st, fits, patch_t, patch_s, grid, window, reconstruct):
+    """timeseries.png (F_T, slip, omega; the steady value; the fit on its window) and
+    patch.png (p_n, p_t, slip against x - z1) into the folder ``out``."""
+    from fenics_rolling.study import pyplot
 
-    def spread(values):
-        v = np.array([z for z in values if np.isfinite(z)])
-        if v.size == 0:
-            return {"values": [], "re_std": math.nan, "im_std": math.nan}
-        return {"values": [[z.real, z.imag] for z in v], "re_mean": float(v.real.mean()),
-                "im_mean": float(v.imag.mean()), "re_std": float(v.real.std()),
-                "im_std": float(v.imag.std())}
-
-    return {"window": [float(tt[0]), float(tt[-1])], "dt": dt, "samples": int(len(yy)),
-            "order": int(fit.rates.size), "residual": float(fit.residual),
-            "main_terms": main, "leading": None if lead is None else _rate(lead),
-            "sub_windows_leading": spread(subs), "staggered_leading": spread(staggered),
-            "dominant_followed": spread(follow),
-            "model": {"rates": [[z.real, z.imag] for z in fit.rates],
-                      "amplitudes": [[a.real, a.imag] for a in fit.amplitudes],
-                      "mean": float(np.mean(yy)), "t0": float(tt[0])}}
-
-
-def nearest_eigenvalues(fits: dict, eigenvalues, *, terms: int = 3, frequency_tol: float = 0.02,
-                        rate_tol: float = 0.25) -> dict:
-    """Each signal's ``terms`` largest fitted terms against the eigenvalue nearest in
-    frequency (Im >= 0): they agree when the frequencies differ by at most ``frequency_tol``
-    (relative) and the rates Re lambda by at most ``rate_tol`` (relative to the eigenvalue's)."""
-    lam = np.asarray(eigenvalues, dtype=complex)
-    lam = lam[lam.imag > 0]
-    out = {}
-    for name, fit in fits.items():
-        rows = []
-        for term in fit["main_terms"][:terms]:
-            z = complex(term["re"], term["im"])
-            e = complex(lam[np.argmin(np.abs(lam.imag - z.imag))])
-            d_f = abs(z.imag - e.imag) / e.imag
-            d_r = abs(z.real - e.real) / abs(e.real) if e.real else math.inf
-            rows.append({"fitted": [z.real, z.imag], "share": term["share"],
-                         "eigenvalue": [e.real, e.imag], "frequency_difference": d_f,
-                         "rate_difference": d_r,
-                         "agree": bool(d_f <= frequency_tol and d_r <= rate_tol)})
-        out[name] = rows
-    return out
-
-
-def reconstruct(model: dict, t: np.ndarray) -> np.ndarray:
-    """The fitted sum of exponentials (``fit_decay``'s ``model``) at times t."""
-    rates = np.array([complex(*r) for r in model["rates"]])
-    amps = np.array([complex(*a) for a in model["amplitudes"]])
-    tau = np.asarray(t) - model["t0"]
-    return model["mean"] + (np.exp(np.outer(tau, rates)) @ amps).real
+    plt = pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    for ax, col, key, label in zip(axes, ("tangential_force", "slip_velocity", "omega"),
+                                   ("tangential_force", "slip_velocity",
+                                    "rigid_body_angular_velocity"),
+                                   ("F_T (N/m)", "slip s (m/s)", "omega (rad/s)")):
+        t, y = drive(series, col)
+        ax.plot(t, y, lw=0.8, label="transient")
+        ax.axhline(st[key], color="k", ls="--", lw=1, label="steady")
+        if col in fits:
+            tf = np.linspace(*fits[col]["window"], 2000)
+            ax.plot(tf, reconstruct(fits[col]["model"], tf), "r", lw=0.6, alpha=0.7,
+                    label="matrix pencil fit")
+        ax.axvspan(*window, color="0.9", zorder=0)
+        ax.set_ylabel(label)
+    axes[0].legend(loc="lower right", fontsize=8)
+    axes[0].set_ylim(0.0, 1.3 * max(st["tangential_force"], 1.0))
+    axes[-1].set_xlabel("t (s); shaded: the late window averaged")
+    fig.tight_layout()
+    fig.savefig(out / "timeseries.png", dpi=120)
+    plt.close(fig)
+    fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+    for ax, name, label in zip(axes, PROFILES, ("p_n (Pa)", "p_t (Pa)", "slip (m/s)")):
+        ax.plot(grid * 1e3, patch_s[name], "k--", label="steady")
+        ax.plot(grid * 1e3, patch_t[name], label=f"transient, mean of {patch_t['times']} "
+                                                 "late outputs")
+        ax.set_ylabel(label)
+    axes[0].legend(fontsize=8)
+    axes[-1].set_xlabel("x - z1 (mm)")
+    fig.tight_layout()
+    fig.savefig(out / "patch.png", dpi=120)
+    plt.close(fig)
