@@ -18,6 +18,18 @@
 Outputs in ``--out``: crosscheck.json, timeseries.png (F_T, slip, omega against the steady
 values, with the fit), patch.png, and the transient's run folder ``run/``. ``--run DIR``
 reuses a finished run folder of the same loads instead of running one.
+
+Measured (default wheel, mesh 0.02 m, v = 1 m/s, SLIP 0.005 with h0 = 0.293 m, drive 1 s at
+1 ms, rho_inf = 1, 2 ranks; late 40 %): F_T and F_N agree to 4e-4 and 3e-4, omega and v1 to
+1e-3; the slip ratio differs by 25 % at tread 0.01 m and 11 % at 0.005 m (the two models'
+creep curves converge toward each other with the tread's element size), the stick fraction by
+8.6 % and 2.9 %, p_n's profile by 3 % and 1 % (L2). After the push the oscillation decays:
+-2.50 + 100.9i 1/s (16.1 Hz, damping ratio 0.025) and -1.1 + 55.5i (8.8 Hz), the same at
+dt = 0.5 ms and at tread 0.005 m, within 1.5 % (rate) and 0.1 % (frequency) of the
+eigenvalues -2.515 + 100.84i and -1.09 + 55.50i of steady.stability. The element-passing
+harmonics (101 Hz at tread 0.01 m, 195 Hz at 0.005 m) are forced lines, Re ~ 0. Left: a slow
+acceleration (dv1/dt ~ 4e-3 m/s^2, F_T - F_Z ~ 0.9 N/m): the transient's rolling resistance
+moment M - F_T h (5.08 N m/m) is below the steady's (5.43).
 """
 
 from __future__ import annotations

@@ -7,9 +7,9 @@ state that decays (the 16 Hz fore-aft/rotation mode of the wheel on its tyre and
 contact) and carries the steady F_T: F_T can equal
 -F_Z on average only if the wheel does not accelerate, which needs the moment M - F_T h that
 the steady solver computed (the rolling resistance) to hold in the transient model as well.
-Measured (study, mesh 0.02/0.01, 1 s at 1 ms, rho_inf = 1): F_T to 4e-4, the rolling
-resistance moment to 7 %, the slip to 25 % (the steady's coarse-tread upwinding; it moves
-toward the transient's with refinement), the 16 Hz rate to 2 % of the eigenvalue. This test:
+Measured (the study, mesh 0.02/0.01, 1 s at 1 ms, rho_inf = 1): F_T to 4e-4, the rolling
+resistance moment to 7 %, the slip to 25 % (11 % at tread 0.005: the two models' creep curves
+converge toward each other), the 16 Hz rate to 1.5 % of the eigenvalue. This test:
 the suite's coarser tread (0.02 m), 0.3 s at 2 ms; ~45 s with a cold JIT, ~20 s warm.
 """
 
@@ -53,8 +53,9 @@ def test_transient_tends_to_the_steady_state():
     assert abs(rel["tangential_force"]) < 5e-3
     assert abs(rel["normal_force"]) < 2e-3
     assert abs(rel["v1"]) < 5e-3
-    # the transient creeps less than the steady solver on a coarse tread (its upwinded stick
-    # zone: first order in the tread's element size; 0.75 at 0.01 m, 0.52 here at 0.02 m)
+    # the transient creeps less than the steady solver on a coarse tread (the gap about
+    # halves with the tread's element size: ratio 0.52 here at 0.02 m, 0.75 at 0.01, 0.89 at
+    # 0.005 in the study)
     assert 0.3 < mean["slip_velocity"] / st["slip_velocity"] < 1.0
     # the oscillation about the state decays: the late half's F_T fluctuation below the
     # fluctuation just after the loads' ramp
