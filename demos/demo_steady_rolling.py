@@ -32,7 +32,7 @@ from fenics_rolling.steady.solver import SteadySolver
 
 comm = MPI.COMM_WORLD
 ci = bool(os.environ.get("CI"))
-mesh = ["mesh.size=0.02", "mesh.tread_size=0.01"] if ci else ["mesh.size=0.015",
+mesh = ["mesh.size=0.02", "mesh.tread_size=0.02"] if ci else ["mesh.size=0.015",
                                                               "mesh.tread_size=0.0075"]
 out = pathlib.Path("results") / "demo_steady_rolling"
 if comm.rank == 0:

@@ -139,26 +139,30 @@ def test_creep_curve_linear_then_saturated():
     assert big / forces[2]["normal_force"] > 0.99 * scene.friction.coefficient
 
 
-def test_gyroscopic_matrix_is_skew():
+@pytest.fixture(scope="module")
+def undamped():
+    """Undamped, frictionless, on a Winkler bedding counted per reference length (a
+    conservative spring), driven as ``driven``."""
+    return driven_state("material.retardation_time=0", "friction.law=none",
+                        "bedding.counted_per=reference")
+
+
+def test_gyroscopic_matrix_is_skew(undamped):
     """Without damping and friction C is the gyroscopic G = Omega int rho [(D phi) . du -
     phi . D du]: skew to round-off on the curved mesh (the naive form is skew to ~1e-2)."""
-    solver = driven_state("material.retardation_time=0", "friction.law=none")
-    _, C, _ = stability.matrices(solver)
+    _, C, _ = stability.matrices(undamped)
     skew = C.duplicate(copy=True)
     skew.transpose()
     skew.axpy(1.0, C)
     assert skew.norm() <= 1e-12 * C.norm()
 
 
-def test_undamped_frictionless_rolling_is_conservative():
-    """Undamped, frictionless, on a Winkler bedding counted per reference length (a
-    conservative spring): the linearised motion is Hamiltonian but for the follower moment's
-    tangent (M, the rolling resistance's remainder, is small, not zero) and these slow modes
-    are oscillations without growth or decay, |Re lambda| <= 1e-6 |lambda| (measured 1e-7; with
-    Kelvin-Voigt damping the slowest decays at 1.5e-2)."""
-    solver = driven_state("material.retardation_time=0", "friction.law=none",
-                          "bedding.counted_per=reference")
-    modal, shares, _ = stability.spectrum(solver, 8)
+def test_undamped_frictionless_rolling_is_conservative(undamped):
+    """The linearised motion of the ``undamped`` wheel is Hamiltonian but for the follower
+    moment's tangent (M, the rolling resistance's remainder, is small, not zero), and its slow
+    modes are oscillations without growth or decay, |Re lambda| <= 1e-6 |lambda| (measured
+    3e-8 to 1e-7; with Kelvin-Voigt damping the slowest decays at 1.5e-2)."""
+    modal, shares, _ = stability.spectrum(undamped, 8)
     elastic = [e for e, share in zip(modal, shares) if share < stability.NEUTRAL_SHARE]
     assert len(elastic) >= 3
     for e in elastic:
