@@ -30,6 +30,20 @@ eigenvalues -2.515 + 100.84i and -1.09 + 55.50i of steady.stability. The element
 harmonics (101 Hz at tread 0.01 m, 195 Hz at 0.005 m) are forced lines, Re ~ 0. Left: a slow
 acceleration (dv1/dt ~ 4e-3 m/s^2, F_T - F_Z ~ 0.9 N/m): the transient's rolling resistance
 moment M - F_T h (5.08 N m/m) is below the steady's (5.43).
+
+Measured, unstable (v = 8 m/s, SLIP 0.03, full sliding, F_T/F_N = 0.9996; same mesh, drive
+1 s, rho_inf = 1; 1 min 45 s at 1 ms, 2 min at 0.5 ms, 2 ranks): the push starts the wheel
+near free rolling, M spins it into full sliding by ~0.15 s (stick fraction 0, friction ratio
+1.000; the saturated friction does not pin the slip, which drifts from -0.29 to ~-0.65 m/s
+over the growth, v1 from 8.0 to 7.7), and the pitch oscillation grows: the matrix pencil on
+[0.15, 0.6] s of the drive (``studies/unstable_growth.py``) gives +2.14/+2.24/+2.36/+2.41/
++2.23/+2.46 + 99.9 ... 100.1i (F_T, F_N, omega, v1, z2, slip) at 1 ms and +2.09 ... +2.59 +
+100.0 ... 100.2i at 0.5 ms, the band-passed envelope +2.20 ... +2.47; the eigenvalue +2.347 +
+99.92i (the script's ``eig`` lines use the whole drive, where the saturation lowers the rate).
+At 0.656 s (both steps) F_N's trough reaches 0: the contact is lost once a period, and the
+growth stops at F_N's 16 Hz half-amplitude ~6000-6400 N/m (F_N 0 ... 1.3e4 N/m), omega 1.5 rad/s,
+v1 0.33 m/s, z2 3.7 mm: a limit cycle at 96.0 rad/s (15.3 Hz), rate -0.15 on [0.8, 2] s of a
+2 s drive (5.5 min), with brief partial sticking at its extremes (stick fraction <= 0.3).
 """
 
 from __future__ import annotations

@@ -62,3 +62,56 @@ def test_transient_tends_to_the_steady_state():
     t, f = xc.drive(series, "tangential_force")
     early = (t > t[0] + 0.06) & (t < window[0])
     assert std["tangential_force"] < 0.9 * np.std(f[early])
+
+
+#: The unstable state (README "Where it moves, and where it grows"): 8 m/s, 3 % overspin, the
+#: patch in full sliding; the pitch mode grows (+2.35 + 99.9i on the 0.02/0.01 mesh; on this
+#: coarse tread 0.02 m: +2.265 + 99.87i). The step 2 ms: the run's step control halves it to
+#: 1 ms at ~0.2 s (a quarter of the contact length a step, 13 mm; the fit interpolates onto
+#: the 2 ms grid).
+UNSTABLE_SPEED, UNSTABLE_OVERSPIN = 8.0, 0.03
+#: The drive: the growth from the push (~0.15 s to full sliding) up to just before the contact
+#: is first lost at its troughs (~0.65 s after the drive's start in the study).
+UNSTABLE_RUN = ["time.settle_time=0.1", "time.drive_time=0.6", "time.dt=2e-3",
+                "time.rho_inf=1.0", "solver.max_iterations=40"]
+
+
+def test_sliding_pitch_mode_grows_in_the_transient():
+    """Measured in the study (studies/unstable_growth.py on a steady_crosscheck run, mesh
+    0.02/0.01, 1 ms and 0.5 ms): the pencil's pitch term on [0.15, 0.6] s of the drive
+    +2.09 ... +2.59 (six signals, both steps), 99.9 ... 100.2 rad/s, against the eigenvalue
+    +2.347 + 99.92i; after the contact is lost (0.66 s) the growth slows to ~+0.5 ... +1.
+    This test (tread 0.02 m): z2 +2.19 + 99.72i, F_T +2.22 + 99.72i against +2.265 + 99.87i;
+    ~30 s warm (beside another job; ~50 s beside a 2-rank run)."""
+    from fenics_rolling.steady import crosscheck_fits as fits_
+    from fenics_rolling.steady import stability
+
+    solver = SteadySolver(load_scene(None, COARSE), MPI.COMM_WORLD)
+    solver.static()
+    height = solver.summary()["centre_height"]
+    solver.at(-UNSTABLE_SPEED / height * (1.0 + UNSTABLE_OVERSPIN), UNSTABLE_SPEED)
+    st = solver.summary()
+    assert st["friction_ratio"] > 0.999 and st["stick_fraction"] == 0.0   # full sliding
+    modal, _, _ = stability.spectrum(solver, 6)
+    pitch = min((e.value for e in modal if e.value.imag > 0),
+                key=lambda z: abs(z.imag - 100.0))
+    assert 2.0 < pitch.real < 2.6 and abs(pitch.imag - 99.87) < 0.5     # measured +2.265+99.87i
+    sim = simulation(*UNSTABLE_RUN, f"loads.moment={st['moment']!r}",
+                     f"loads.axle_force={st['axle_force']!r}",
+                     f"time.initial_speed={UNSTABLE_SPEED}")
+    sim.run()
+    drive = [r for r in sim.rows if r["phase"] == "drive"]
+    t = np.array([r["t"] for r in drive])
+    assert np.all(np.array([r["normal_force"] for r in drive]) > 0.0)   # still in contact
+    stick = np.array([r["stick_fraction"] for r in drive])
+    late = t > t[0] + 0.15
+    assert np.nanmean(stick[late]) < 0.1                                 # (almost) fully sliding
+    for name in ("z2", "tangential_force"):
+        y = np.array([r[name] for r in drive])
+        tu, yu = fits_.uniform(t, y, 2e-3)
+        fit = fits_.fit_decay(tu, yu, t[0] + 0.15, tu[-1], windows=3)
+        terms = [m for m in fit["main_terms"] if m["share"] >= 0.05]
+        near = min(terms, key=lambda m: abs(m["im"] - pitch.imag))
+        # the oscillation grows at the eigenvalue's rate: within 25 % of Re, 2 % of Im
+        assert abs(near["im"] - pitch.imag) < 0.02 * pitch.imag
+        assert abs(near["re"] - pitch.real) < 0.25 * pitch.real
