@@ -87,7 +87,6 @@ PETSc.Sys.Print(f"leading mode: {lead['real']:.4g} {lead['imag']:+.4g}i 1/s "
 # -
 
 # ## 4. A stability diagram: the leading growth rate over speed and overspin
-
 # +
 speeds = [2.0] if ci else [0.5, 1.0, 2.0, 4.0]
 spins = [0.01] if ci else [0.002, 0.005, 0.01, 0.02]
@@ -100,7 +99,6 @@ for i, v in enumerate(speeds):
 # -
 
 # ## The figures
-
 # +
 if comm.rank == 0:
     import matplotlib
