@@ -127,7 +127,7 @@ def steady(overrides, speed, slip, radius=None):
     clock["at"] = time.perf_counter() - start - clock["build"] - clock["static"]
     summary = solver.summary()
     clock["total"] = time.perf_counter() - start
-    return solver, summary, solver.problem.patch_rows(), dict(static_height=h0, Omega=omega,
+    return solver, summary, solver.contact_rows(), dict(static_height=h0, Omega=omega,
                                                              timings=clock)
 
 

@@ -36,10 +36,16 @@ def driven_state(*overrides):
     return solver
 
 
+#: The ``driven`` state's slip ratio input (``steady.slip_ratio``: the search for Omega).
+SLIP_RATIO = -0.01
+
+
 @pytest.fixture(scope="module")
 def driven():
-    solver = driven_state()
-    return solver, solver.summary()
+    scene = load_scene(None, STEADY + [f"steady.slip_ratio={SLIP_RATIO}",
+                                       f"steady.speed={SPEED}", "steady.continuation_steps=2"])
+    solver = SteadySolver(scene, MPI.COMM_WORLD)
+    return solver, solver.solve(scene.steady)
 
 
 def test_static_state_is_the_settled_wheel():
@@ -88,7 +94,9 @@ def test_axle_loads_balance_friction(driven):
     h = s["centre_height"]
     assert abs(s["moment"] - s["tangential_force"] * h) <= s["tangential_force"] * (R - h)
     assert 0.3 < s["friction_ratio"] < 0.9          # driven, not saturated
-    assert s["slip_ratio"] < 0.0 and s["angular_velocity"] > 0.0
+    assert s["angular_velocity"] > 0.0
+    # the search met the slip ratio asked for (its tolerance: 1e-4 of it)
+    assert s["slip_ratio"] == pytest.approx(SLIP_RATIO, rel=2e-4)
 
 
 def test_adhesion_zone_at_the_leading_edge(driven):

@@ -30,8 +30,8 @@ COMPARED = {"tangential_force": "tangential_force", "normal_force": "normal_forc
             "friction_ratio": "friction_ratio"}
 #: patch.csv columns of the profiles compared.
 PROFILES = ("pressure", "traction", "slip")
-#: steady patch_rows() columns: node, theta, x - z1, y, slip, p_n, p_t, stick.
-STEADY_COLUMN = {"pressure": 5, "traction": 6, "slip": 4}
+#: ``SteadySolver.contact_rows`` columns (facet means): x - z1, y, p_n, p_t, slip, stick.
+STEADY_COLUMN = {"pressure": 2, "traction": 3, "slip": 4}
 
 
 def drive(series: dict, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -98,13 +98,13 @@ def patch_profiles(patch: dict, t0: float, grid: np.ndarray) -> dict:
 
 
 def steady_profiles(rows: np.ndarray, grid: np.ndarray) -> dict:
-    """The steady patch rows (``problem.patch_rows``) as profiles on ``grid``."""
-    x = rows[:, 2]
+    """The steady patch (``SteadySolver.contact_rows``: facet means) as profiles on ``grid``."""
+    x = rows[:, 0]
     order = np.argsort(x)
     out = {name: np.interp(grid, x[order], rows[order, STEADY_COLUMN[name]], left=0.0,
                            right=0.0) for name in PROFILES}
     out.update(front=float(x.max()), rear=float(x.min()),
-               node_stick_fraction=float(np.mean(rows[:, 7])))
+               node_stick_fraction=float(np.mean(rows[:, 5])))
     return out
 
 
@@ -121,7 +121,7 @@ def compare_patch(rows: np.ndarray, patch: dict, t0: float, points: int = 400):
     differences of the profiles (the slip's inside the steady contact), of the traction's
     running integral from the rear (blind to node-to-node wiggles), the edges and the nodes'
     stick fractions; and (grid, transient profiles, steady profiles) for the figure."""
-    grid = np.linspace(1.3 * rows[:, 2].min(), 1.3 * rows[:, 2].max(), points)
+    grid = np.linspace(1.3 * rows[:, 0].min(), 1.3 * rows[:, 0].max(), points)
     pt, ps = patch_profiles(patch, t0, grid), steady_profiles(rows, grid)
     inside = (grid >= ps["rear"]) & (grid <= ps["front"])
     out = {name: profile_difference(ps[name], pt[name], inside if name == "slip" else None)
