@@ -1,4 +1,5 @@
-"""Every demo runs, serially and under mpirun -n 2 (shortened by the CI variable)."""
+"""Every demo runs under mpirun -n 2, and serially but for ``MPI_ONLY`` (shortened by the CI
+variable)."""
 
 import pathlib
 import subprocess
@@ -25,9 +26,17 @@ def test_demos_are_the_short_literate_scripts_and_documented():
     assert [p.name for p in DEMOS if len(p.read_text().splitlines()) > 150] == []
 
 
+#: Demos run under mpirun -n 2 only, as their headers say to run them: their serial paths are
+#: the suite's own (tests/test_wheel_3d.py, tests/test_steady.py), and their serial runs cost
+#: 37 s and 7 s of the suite's 15 minutes.
+MPI_ONLY = ("demo_wheel_3d", "demo_steady_rolling")
+
+
 @pytest.mark.parametrize("ranks", [1, 2])
 @pytest.mark.parametrize("demo", DEMOS, ids=lambda p: p.stem)
 def test_demo_runs(demo: pathlib.Path, ranks: int, tmp_path):
+    if ranks == 1 and demo.stem in MPI_ONLY:
+        pytest.skip("run under mpirun -n 2 only (MPI_ONLY)")
     cmd = [sys.executable, str(demo)]
     if ranks > 1:
         cmd = ["mpirun", "-n", str(ranks)] + cmd
