@@ -1,6 +1,7 @@
 """The steady rolling state in the frame of the axle and its stability (``fenics_rolling.steady``).
 
-One coarse mesh (the suite's ``COARSE``) for every test, so the axle-frame forms compile once.
+One coarse mesh (``STEADY``: the suite's ``COARSE`` with a 1 cm tread) for the steady tests; the
+axle-frame forms compile once for all of them.
 """
 
 from __future__ import annotations

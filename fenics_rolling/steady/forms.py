@@ -62,6 +62,9 @@ class SteadyForms:
         gdim = self.gdim = problem.gdim
         self.W = mixed_space(msh, problem.scene.mesh.degree)
         self.x = fem.Function(self.W, name="steady_state")
+        #: the displacement's sub-space, collapsed, and its dofs in W's array
+        self.displacement_space, dofs = self.W.sub(0).collapse()
+        self.displacement_dofs = np.asarray(dofs)
         self.x_t = fem.Function(self.W)      # (u_t, -): zero at a steady state
         self.x_tt = fem.Function(self.W)     # (u_tt, -)
         self.omega = fem.Constant(msh, np.float64(0.0))   # counter-clockwise (y up)
@@ -93,9 +96,9 @@ class SteadyForms:
         self.strain_rate = E_rate
         young = problem.scene.material.young_modulus
         _, hub = problem.boundary_terms(u, self.velocity, du)
-        traction = forms.contact_traction(X, u, self.velocity, c.level, c.modulus,
-                                          c.friction_coefficient, c.regularisation_velocity,
-                                          problem.scene.friction.law, problem.support_factor(u))
+        self.traction = traction = forms.contact_traction(
+            X, u, self.velocity, c.level, c.modulus, c.friction_coefficient,
+            c.regularisation_velocity, problem.scene.friction.law, problem.support_factor(u))
         # streamline upwinding of the friction along the tread: the test function shifted
         # upstream by half an element's transit time, tau = h / (2 |Omega| R)
         self.upwind = fem.Constant(msh, np.float64(UPWIND))
@@ -123,11 +126,9 @@ class SteadyForms:
         """Per tread facet (a cell-wise constant test function of the 6-vector space Q): its
         length and the integrals of p_n, p_t, the slip s and the position (x, y) over it, with
         the residual's quadrature, for the facet means of the contact patch."""
-        p, m, c = self.problem, self.problem.measures, self.problem.params
+        p, m = self.problem, self.problem.measures
         X = ufl.SpatialCoordinate(p.msh)
-        traction = forms.contact_traction(X, self.u, self.velocity, c.level, c.modulus,
-                                          c.friction_coefficient, c.regularisation_velocity,
-                                          p.scene.friction.law, p.support_factor(self.u))
+        traction = self.traction
         x = X + self.u
         values = ufl.as_vector((1.0, traction[1], traction[0], self.velocity[0], x[0], x[1]))
         return ufl.inner(values, ufl.TestFunction(Q)) * m.ds_tread
@@ -149,9 +150,7 @@ class SteadyForms:
         with the exact particle velocity V."""
         p, m, c = self.problem, self.problem.measures, self.problem.params
         X = ufl.SpatialCoordinate(p.msh)
-        traction = forms.contact_traction(X, self.u, self.velocity, c.level, c.modulus,
-                                          c.friction_coefficient, c.regularisation_velocity,
-                                          p.scene.friction.law, p.support_factor(self.u))
+        traction = self.traction
         S = materials.svk_stress(kinematics.green_strain(self.u), c.lame_lambda, c.lame_mu)
         y = X[1] + self.u[1]
         slip = self.velocity[0]

@@ -71,9 +71,9 @@ class SteadySolver:
         self.problem = p = create_problem(self.scene, comm)
         self.forms = f = SteadyForms(p)
         self._residual = compat.create_form(f.residual)
-        self._jacobian = compat.create_form(f.jacobian)
+        self.jacobian_form = compat.create_form(f.jacobian)
         self._d_moment = compat.create_form(f.d_moment)
-        self.A = compat.create_matrix(self._jacobian)
+        self.A = compat.create_matrix(self.jacobian_form)
         self.b = compat.assemble_vector_new(self._residual)
         self.B_force = compat.assemble_vector_new(compat.create_form(f.d_axle_force))
         self.B_moment = self.b.duplicate()
@@ -89,6 +89,8 @@ class SteadySolver:
         self.moment = 0.0
         self.iterations = 0
         self._patch = None
+        #: (K, C, M) compiled forms of ``stability.matrices``, made on first use
+        self.linearised_forms = None
         self._find_gauge_dofs()
         R = self.scene.wheel.outer_radius
         self.penalty = self.scene.material.young_modulus * R
@@ -160,7 +162,7 @@ class SteadySolver:
                 return it
             if it == maxit:
                 break
-            compat.assemble_matrix_into(self.A, self._jacobian)
+            compat.assemble_matrix_into(self.A, self.jacobian_form)
             for rank, glob, _ in self.gauge:
                 if rank == self.comm.rank:
                     self.A.setValue(glob, glob, self.penalty, addv=PETSc.InsertMode.ADD_VALUES)
@@ -348,9 +350,9 @@ class SteadySolver:
         """The displacement and the particle velocity (ground frame) into the problem's
         u_force, v_force, where its diagnostics (forces, patch rows, rigid body) read them."""
         p = self.problem
-        V0, dofs = self.forms.W.sub(0).collapse()
-        u0 = compat.fem.Function(V0)
-        u0.x.array[:] = self.forms.x.x.array[np.asarray(dofs)]
+        f = self.forms
+        u0 = fem.Function(f.displacement_space)
+        u0.x.array[:] = f.x.x.array[f.displacement_dofs]
         p.u_force.interpolate(u0)
         p.v_force.interpolate(self._velocity)
         p.u_n.x.array[:] = p.u_force.x.array

@@ -36,10 +36,12 @@ NEUTRAL_SHARE = 0.99
 def matrices(solver):
     """(K, C, M) of the linearised motion about the solver's current steady state."""
     solver.update_fields()      # sets the steady loads too
-    f = solver.forms
+    if solver.linearised_forms is None:     # compiled once per solver (K is Newton's J)
+        f = solver.forms
+        solver.linearised_forms = (solver.jacobian_form, compat.create_form(f.damping_form()),
+                                   compat.create_form(f.mass_form()))
     out = []
-    for form in (f.jacobian, f.damping_form(), f.mass_form()):
-        compiled = compat.create_form(form)
+    for compiled in solver.linearised_forms:
         A = compat.create_matrix(compiled)
         compat.assemble_matrix_into(A, compiled)
         out.append(A)
@@ -60,9 +62,8 @@ def displacement_part(solver, vec, out):
     full = fem.Function(solver.forms.W)
     full.x.array[:len(vec.array_r)] = vec.array_r
     full.x.scatter_forward()
-    V0, dofs = solver.forms.W.sub(0).collapse()
-    part = fem.Function(V0)
-    part.x.array[:] = full.x.array[np.asarray(dofs)]
+    part = fem.Function(solver.forms.displacement_space)
+    part.x.array[:] = full.x.array[solver.forms.displacement_dofs]
     out.interpolate(part)
 
 
