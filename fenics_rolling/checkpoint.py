@@ -41,7 +41,9 @@ RESUMABLE = ("time.drive_time", "time.dt", "time.dt_min", "output.every", "outpu
              "output.checkpoint_every", "solver.max_iterations", "solver.max_retries",
              "solver.force_tolerance", "solver.snes_type", "solver.linear_solver") + tuple(
                  f"steady.{f.name}" for f in dataclasses.fields(Steady))
-FIELDS = ("u_n", "v_n", "a_n", "u_force", "v_force", "du")
+#: the state's fields: the integrator's, the last step's force level, and the exact friction
+#: laws' history (``problem.stick_anchor``)
+FIELDS = ("u_n", "v_n", "a_n", "u_force", "v_force", "du", "stick_anchor")
 
 
 class CheckpointError(ValueError):

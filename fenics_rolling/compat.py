@@ -117,3 +117,24 @@ def global_dofs(V: fem.FunctionSpace) -> int:
     """Global number of scalar dofs of V (block size included)."""
     return V.dofmap.index_map.size_global * V.dofmap.index_map_bs
 
+
+
+#: The nodal rules on a P1 or P2 facet (reference points, weights): the quadrature points are
+#: the facet's Lagrange nodes. Interval: the trapezoidal rule, Simpson's rule; triangle: the
+#: vertex rule, and for P2 the row sums of HRZ-lumped mass (vertex 1/19, edge midpoint 16/57 of
+#: the area), all weights positive.
+NODAL_RULES = {
+    ("interval", 1): (((0.0,), (1.0,)), (0.5, 0.5)),
+    ("interval", 2): (((0.0,), (1.0,), (0.5,)), (1.0 / 6.0, 1.0 / 6.0, 2.0 / 3.0)),
+    ("triangle", 1): (((0.0, 0.0), (1.0, 0.0), (0.0, 1.0)), (1.0 / 6.0,) * 3),
+    ("triangle", 2): (((0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (0.5, 0.5), (0.0, 0.5), (0.5, 0.0)),
+                      (1.0 / 38.0,) * 3 + (8.0 / 57.0,) * 3),
+}
+
+
+def nodal_facet_metadata(gdim: int, degree: int) -> dict:
+    """Measure metadata for a quadrature at the Lagrange nodes of the facets of a P-``degree``
+    mesh of dimension ``gdim`` (FFCx's "custom" rule: points on the reference facet)."""
+    points, weights = NODAL_RULES[("interval" if gdim == 2 else "triangle", degree)]
+    return {"quadrature_rule": "custom", "quadrature_degree": degree,
+            "quadrature_points": points, "quadrature_weights": weights}

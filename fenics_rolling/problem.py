@@ -48,13 +48,22 @@ class RollingProblem:
         self.v_force = fem.Function(self.V, name="velocity_at_force_level")
         self.du = fem.Function(self.V, name="step_increment")
         self.params = forms.SceneParameters.create(msh, scene, wheel.centre)
+        #: the friction law (``physics.friction``) with the scene's Constants
+        self.law = self.params.friction_law(scene.friction.law)
+        #: the exact laws' history: where each node's stick spring is anchored on the support
+        #: (its tangential components), set at the end of each converged step
+        #: (``update_stick_anchor``); the reference position at the start
+        self.stick_anchor = fem.Function(self.V, name="stick_anchor")
+        self._coords = self.V.tabulate_dof_coordinates()[:, :self.gdim]
+        self.stick_anchor.x.array[:] = self._coords.ravel()
         self.integrator = time_integration.Integrator.create(msh)
         self.loads = loads.AxleLoads.create(msh)        # at the residual's time level
         #: the braking moment at the unknown's rotation rate, armed by a step's solve
         self.brake = ImplicitBrake(self)
         self.measures = forms.Measures.create(msh, wheel.facet_tags,
                                               scene.solver.quadrature_degree,
-                                              scene.solver.contact_quadrature_degree)
+                                              scene.solver.contact_quadrature_degree,
+                                              scene.solver.contact_quadrature)
         #: the bulk model (models/), set by ``models.create_problem``
         self.model = None
         self.matrix_assemblies = 0
@@ -144,9 +153,8 @@ class RollingProblem:
         """(bedding and friction, axle loads): the terms that are nonlinear in every model kind."""
         m, c = self.measures, self.params
         X = ufl.SpatialCoordinate(self.msh)
-        traction = forms.contact_traction(X, u_f, v_f, c.level, c.modulus, c.friction_coefficient,
-                                          c.regularisation_velocity, self.scene.friction.law,
-                                          self.support_factor(u_f))
+        traction = forms.contact_traction(X, u_f, v_f, c.level, c.modulus, self.law,
+                                          self.support_factor(u_f), self.stick_anchor)
         hub = loads.hub_traction(ufl.FacetNormal(self.msh), u_f, c.hub_length, c.hub_area,
                                  self.loads)
         return (forms.delta_W_contact(traction, phi, m.ds_tread),
@@ -175,20 +183,20 @@ class RollingProblem:
         m, c = self.measures, self.params
         lmbda, mu = c.lame_lambda, c.lame_mu
         X = ufl.SpatialCoordinate(self.msh)
-        law = self.scene.friction.law
         u = self.u_n
         y = X[1] + u[1]
         E = kinematics.green_strain(u)
         uf, vf, du = self.u_force, self.v_force, self.du
         yf = X[1] + uf[1]
-        traction = forms.contact_traction(X, uf, vf, c.level, c.modulus, c.friction_coefficient,
-                                          c.regularisation_velocity, law, self.support_factor(uf))
+        traction = forms.contact_traction(X, uf, vf, c.level, c.modulus, self.law,
+                                          self.support_factor(uf), self.stick_anchor)
+        p_n, slip, trial = forms.contact_state(X, uf, vf, c.level, c.modulus, self.law,
+                                               self.stick_anchor)
         hub_t = loads.hub_traction(ufl.FacetNormal(self.msh), uf, c.hub_length, c.hub_area,
                                    self.loads)
         E_rate = kinematics.green_strain_rate(uf, vf)
         S_v = materials.kelvin_voigt_stress(E_rate, lmbda, mu, c.retardation_time)
         F = kinematics.deformation_gradient(uf)
-        slip = forms.slip_velocity(vf)
         scalars = {
             "strain_energy": materials.svk_energy_density(E, lmbda, mu) * m.dx,
             "bedding_energy": self.support_factor(u)
@@ -198,7 +206,7 @@ class RollingProblem:
             # the p_n-weighted patch mean of the slip v_x, times F_N
             "pressure_slip": traction[1] * vf[0] * m.ds_tread,
             "contact_length": contact.in_contact(yf, c.level) * m.ds_tread,
-            "stick_length": contact.sticking(yf, c.level, slip, c.stick_velocity) * m.ds_tread,
+            "stick_length": self.law.sticking(p_n, slip, trial, c.stick_velocity) * m.ds_tread,
             # the works of the step's forces over its increment (J/m)
             "external_work": ufl.inner(hub_t, du) * m.ds_hub,
             "viscous_work": ufl.inner(F * S_v, ufl.grad(du)) * m.dx,
@@ -283,7 +291,8 @@ class RollingProblem:
         and in 3D z, slip v_z, p_tz; see ``output.patch_columns``. Nodal values, each node once
         (ghost copies dropped).
         """
-        c, law, gdim = self.params, self.scene.friction.law, self.gdim
+        c, gdim = self.params, self.gdim
+        law = c.friction_law(self.law.name, numbers=True)
         centre_x = self.mass_centre[0] + self.body.dot("x", self.u_force) / self.body.mass
         local, glob, theta, X = self.tread_nodes()
         u = self.u_force.x.array.reshape(-1, gdim)[local]
@@ -292,15 +301,17 @@ class RollingProblem:
         level, k = float(c.level.value), float(c.modulus.value)
         hit = y < level
         p_n = k * (level - y[hit])
-        slip = v[hit][:, [0, 2]] if gdim == 3 else v[hit, :1]
-        kappa, nu = float(c.friction_coefficient.value), float(c.regularisation_velocity.value)
-        if law == "none":
-            p_t = np.zeros_like(slip)
-        elif gdim == 2:
-            p_t = contact.arctan_friction(p_n, slip[:, 0], kappa, nu)[:, None]
+        slip = self._in_plane(v[hit])
+        if law.exact:
+            # the step's traction, from the anchor it left: p_t = k_t (a - x) (``anchor``)
+            x = self._in_plane(X[hit] + u[hit])
+            anchor = self._in_plane(self.stick_anchor.x.array.reshape(-1, gdim)[local][hit])
+            p_t = law.k_t * (anchor - x)
         else:
-            p_t = contact.arctan_friction_vector(p_n, slip, kappa, nu)
-        stick = np.sqrt(np.sum(slip**2, axis=1)) < float(c.stick_velocity.value)
+            p_t = law.traction(p_n, slip)
+        stick = law.sticking(p_n, slip, p_t, float(c.stick_velocity.value))
+        if gdim == 2:
+            p_t, slip = p_t[:, None], slip[:, None]
         columns = [glob[hit], theta[hit], X[hit, 0] + u[hit, 0] - centre_x, y[hit], slip[:, 0],
                    p_n, p_t[:, 0], stick]
         if gdim == 3:
@@ -313,6 +324,27 @@ class RollingProblem:
         _, first = np.unique(rows[:, 0], return_index=True)
         rows = rows[first]
         return rows[np.argsort(rows[:, 2])]
+
+    def _in_plane(self, values: np.ndarray) -> np.ndarray:
+        """The support-plane components of nodal vectors (n, gdim): x in 2D (n,), (x, z) in 3D
+        (n, 2), a copy."""
+        return values[:, 0].copy() if self.gdim == 2 else values[:, [0, 2]]
+
+    def update_stick_anchor(self) -> None:
+        """After a converged step, the exact laws' anchors at its force level:
+        a = x + p_t / k_t (``physics.friction``), node by node at every local node (owned and
+        ghosts alike, so that every rank holds the value that its tread integrals read)."""
+        if not self.law.exact:
+            return
+        c, gdim = self.params, self.gdim
+        law = c.friction_law(self.law.name, numbers=True)
+        X, u = self._coords, self.u_force.x.array.reshape(-1, gdim)
+        x = self._in_plane(X + u)
+        slip = self._in_plane(self.v_force.x.array.reshape(-1, gdim))
+        anchor = self.stick_anchor.x.array.reshape(-1, gdim)
+        p_n = float(c.modulus.value) * np.maximum(float(c.level.value) - X[:, 1] - u[:, 1], 0.0)
+        p_t = law.traction(p_n, slip, law.trial_traction(x, self._in_plane(anchor)))
+        anchor[:, 0 if gdim == 2 else [0, 2]] = law.anchor(x, p_t)
 
     @property
     def num_dofs(self) -> int:

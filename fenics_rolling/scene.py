@@ -13,13 +13,14 @@ they are totals (N, kg, N m).
 Keys and units (2D): ``wheel``: outer_radius, hub_radius, initial_gap, width (m); ``mesh``:
 size, tread_size (m), degree, dim; ``material``: young_modulus (Pa), poisson_ratio,
 density (kg/m^3), retardation_time (s); ``bedding``: modulus (Pa/m), level (m); ``friction``:
-law, coefficient, regularisation_velocity (m/s); ``loads``: gravity (m/s^2), axle_load,
+law, coefficient, static_coefficient, stribeck_velocity, regularisation_velocity (m/s),
+stick_stiffness (Pa/m); ``loads``: gravity (m/s^2), axle_load,
 axle_force (N/m), axle_mass (kg/m), moment, braking_moment (N m/m), lateral_force (N),
 axle_force_amplitude (N/m), axle_force_frequency (Hz), ramp_time (s); ``time``: dt, dt_min,
 settle_time, drive_time (s), integrator, rho_inf, settle_damping (1/s or "auto"),
 initial_speed (m/s); ``model``: kind, sides; ``output``: every, probes (m), fields;
 ``solver``: snes_type, linear_solver, max_iterations, force_tolerance, max_retries,
-quadrature_degree, contact_quadrature_degree; ``steady``: speed (m/s), angular_velocity
+quadrature_degree, contact_quadrature_degree, contact_quadrature; ``steady``: speed (m/s), angular_velocity
 (rad/s), slip_ratio, moment (N m/m), modes, continuation_steps (exactly one of
 angular_velocity, slip_ratio and moment is a number, the others "none"; naming one in a file or
 by ``--set`` makes those of them not named there "none"). Keys without a unit are
@@ -50,6 +51,7 @@ import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from fenics_rolling.physics import friction as friction_laws
 from fenics_rolling.scene_toml import (
     SceneError,
     Section,
@@ -185,17 +187,37 @@ class Bedding(Section):
 
 @dataclass(frozen=True)
 class Friction(Section):
-    """Tangential contact law.
+    """Tangential contact law (``physics.friction``).
 
     Attributes:
-        law: ``"arctan"`` (regularised Coulomb) or ``"none"`` (frictionless).
-        coefficient: Friction coefficient kappa (-), >= 0.
-        regularisation_velocity: Regularisation velocity nu of the arctan law (m/s), > 0.
+        law: ``"arctan"`` (Eq. (9), regularised Coulomb), ``"coulomb"`` (exact Coulomb: stick
+            spring and return mapping), ``"stribeck"`` (exact, with a velocity-dependent
+            coefficient), ``"stribeck-arctan"`` (Eq. (9) with that coefficient) or ``"none"``
+            (frictionless).
+        coefficient: Friction coefficient kappa (-), >= 0; the kinetic one kappa_k of the
+            Stribeck laws.
+        static_coefficient: Static coefficient kappa_s of the Stribeck laws (-), >= 0, in
+            kappa(s) = kappa_k + (kappa_s - kappa_k) exp(-|s| / v_s); "auto": ``coefficient``
+            (no Stribeck effect).
+        stribeck_velocity: Stribeck velocity v_s (m/s), > 0.
+        regularisation_velocity: Regularisation velocity nu of the arctan laws (m/s), > 0.
+        stick_stiffness: Tangential stick spring k_t of the exact laws (N/m^3 = Pa/m), > 0; a
+            sticking point moves by at most 2 kappa p_n / k_t a step (its elastic slip). "auto":
+            ``physics.friction.STICK_STIFFNESS_FACTOR`` times bedding.modulus (resolved by
+            `Scene`).
     """
 
-    law: str = choice(("arctan", "none"))
+    law: str = choice(friction_laws.LAWS)
     coefficient: float = quantity("-", ge=0.0)
+    static_coefficient: float = quantity("-", ge=0.0, auto=True)
+    stribeck_velocity: float = quantity("m/s", gt=0.0)
     regularisation_velocity: float = quantity("m/s", gt=0.0)
+    stick_stiffness: float = quantity("Pa/m", gt=0.0, auto=True)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.static_coefficient == "auto":
+            object.__setattr__(self, "static_coefficient", self.coefficient)
 
 
 @dataclass(frozen=True)
@@ -336,7 +358,13 @@ class Solver(Section):
         force_tolerance: Residual tolerance relative to the total weight (-), > 0.
         max_retries: Time-step halvings per step before giving up (-), >= 0.
         quadrature_degree: Quadrature degree of the volume integrals (-), >= 1.
-        contact_quadrature_degree: Quadrature degree of the contact integrals (-), >= 1.
+        contact_quadrature_degree: Quadrature degree of the contact integrals (-), >= 1
+            (the Gauss rule's).
+        contact_quadrature: The rule of the contact integrals: ``"gauss"`` (of
+            ``contact_quadrature_degree``), ``"nodal"`` (the tread's nodes: Simpson's rule on a
+            P2 facet, ``compat.nodal_facet_metadata``; required by the exact friction laws,
+            whose stick anchor is nodal) or ``"auto"`` (the default: nodal for the exact laws,
+            Gauss otherwise).
     """
 
     snes_type: str = choice(("auto", "newtontr", "newtonls", "condensed"))
@@ -346,6 +374,7 @@ class Solver(Section):
     max_retries: int = integer("-", ge=0)
     quadrature_degree: int = integer("-", ge=1)
     contact_quadrature_degree: int = integer("-", ge=1)
+    contact_quadrature: str = choice(("auto", "gauss", "nodal"))
 
 
 #: The keys of `Steady` that set the rolling state, one of them a number: its ``mode``.
@@ -471,6 +500,7 @@ class Scene:
         if mesh.dim == 2 and self.model.sides != "free":
             fail("model.sides", self.model.sides,
                  "must be 'free' in 2D (mesh.dim = 2), which is plane strain already")
+        self._resolve_friction()
         cx, cy = self.reference_centre
         if self.output.probes == "auto":
             object.__setattr__(self, "output", dataclasses.replace(
@@ -482,6 +512,23 @@ class Scene:
                      f"must lie in the wheel (distance from the centre ({num(cx)}, {num(cy)}) "
                      f"between hub_radius {num(wheel.hub_radius)} "
                      f"and outer_radius {num(wheel.outer_radius)})")
+
+    def _resolve_friction(self) -> None:
+        """friction.stick_stiffness = "auto" and solver.contact_quadrature = "auto", and the
+        exact laws' need of the nodal rule."""
+        fr, solver = self.friction, self.solver
+        if fr.stick_stiffness == "auto":
+            fr = dataclasses.replace(fr, stick_stiffness=friction_laws.STICK_STIFFNESS_FACTOR
+                                     * self.bedding.modulus)
+            object.__setattr__(self, "friction", fr)
+        exact = fr.law in friction_laws.EXACT
+        if solver.contact_quadrature == "auto":
+            object.__setattr__(self, "solver", dataclasses.replace(
+                solver, contact_quadrature="nodal" if exact else "gauss"))
+        elif exact and solver.contact_quadrature != "nodal":
+            fail("solver.contact_quadrature", solver.contact_quadrature,
+                 f"must be 'nodal' or 'auto' with friction.law = '{fr.law}' (its stick anchor "
+                 "is held at the tread's nodes)")
 
     @property
     def width(self) -> float:

@@ -208,6 +208,7 @@ class Simulation:
         old = (u_n.copy(), v_n.copy())
         time_integration.advance(u, u_n, v_n, a_n, dt, beta, gamma)
         p.set_force_level(old, alpha_f)
+        p.update_stick_anchor()
         return result
 
     def _step(self, t_target: float) -> None:

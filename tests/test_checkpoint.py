@@ -17,33 +17,35 @@ from fenics_rolling.simulation import RunInterrupted, Simulation
 SCENE = COARSE + ["time.settle_time=0.1", "loads.ramp_time=0.03", "time.drive_time=0.1"]
 
 
-def _simulation(folder=None, stop_at=None):
+def _simulation(folder=None, stop_at=None, law="arctan"):
     stop = None if stop_at is None else (lambda: sim.stats["steps"] >= stop_at)
-    sim = Simulation.from_scene(load_scene(None, SCENE), MPI.COMM_WORLD, stop_requested=stop)
+    sim = Simulation.from_scene(load_scene(None, SCENE + [f"friction.law={law}"]),
+                                MPI.COMM_WORLD, stop_requested=stop)
     if folder is not None:
         sim.checkpointer = checkpoint.Checkpointer(folder, MPI.COMM_WORLD, 0)
     return sim
 
 
 @pytest.mark.mpi
-def test_a_resumed_run_reproduces_the_uninterrupted_one(shared_tmp):
+@pytest.mark.parametrize("law", ["arctan", "coulomb"])
+def test_a_resumed_run_reproduces_the_uninterrupted_one(shared_tmp, law):
     """Stopped at step 30 (settling, "auto" damping adapting) and at step 115 (driving, stick
     and slip), resumed each time from the checkpoint written at the stop: every column of every
     row equals the uninterrupted run's to round-off (1e-10 of the column's scale; the state,
     the integrator's history, the audit, the step control and the condensed solver's cached
-    factors are all restored). Serially and on 2 ranks."""
-    reference = _simulation()
+    factors are all restored, and exact Coulomb's stick anchors). Serially and on 2 ranks."""
+    reference = _simulation(law=law)
     reference.run()
-    first = _simulation(shared_tmp, stop_at=30)
+    first = _simulation(shared_tmp, stop_at=30, law=law)
     with pytest.raises(RunInterrupted):
         first.run()
     assert first.phase == "settle"
-    second = _simulation(shared_tmp, stop_at=115)
+    second = _simulation(shared_tmp, stop_at=115, law=law)
     checkpoint.restore(second, *checkpoint.load(shared_tmp))
     with pytest.raises(RunInterrupted):
         second.run()
     assert second.phase == "drive"
-    last = _simulation(shared_tmp)
+    last = _simulation(shared_tmp, law=law)
     checkpoint.restore(last, *checkpoint.load(shared_tmp))
     last.run()
     assert [r["t"] for r in last.rows] == pytest.approx([r["t"] for r in reference.rows],

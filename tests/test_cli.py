@@ -244,11 +244,13 @@ def test_interrupted_run_exits_130_and_leaves_readable_files(tmp_path, sig):
     assert len(rows) > 5
 
 
-@pytest.mark.parametrize("kind", MODEL_KINDS)
-def test_mpirun_two_ranks_reproduces_serial(tmp_path, kind):
+@pytest.mark.parametrize(("kind", "law"), [(kind, "arctan") for kind in MODEL_KINDS]
+                         + [("nonlinear", "coulomb")])
+def test_mpirun_two_ranks_reproduces_serial(tmp_path, kind, law):
     """The time series of a settle + drive with stick/slip on 2 ranks equals the serial one,
     for every model kind (the linear kinds gather the contact block and, by default, solve
-    with a copy of the bulk factor on each rank).
+    with a copy of the bulk factor on each rank), and for exact Coulomb (its stick anchors,
+    updated at every local node, owned or ghost).
 
     Tolerance: 1e-6 relative to each column's scale. Partitioning changes only the order of
     floating-point sums and MUMPS' pivoting, i.e. round-off (1e-14). With Newton's tolerance
@@ -257,7 +259,8 @@ def test_mpirun_two_ranks_reproduces_serial(tmp_path, kind):
     """
     scene = COARSE + ["time.settle_time=0.1", "loads.ramp_time=0.04", "time.drive_time=0.1",
                       "output.fields=false", "solver.force_tolerance=1e-9",
-                      "output.probes=[[0.0, 0.0], [0.25, 0.3]]", f"model.kind={kind}"]
+                      "output.probes=[[0.0, 0.0], [0.25, 0.3]]", f"model.kind={kind}",
+                      f"friction.law={law}"]
     serial = cli("run", "--out", str(tmp_path / "serial"), "--quiet", *sets(scene))
     assert serial.returncode == 0, serial.stderr
     parallel = subprocess.run(["mpirun", "-n", "2"] + CLI + [

@@ -166,7 +166,15 @@ BAD_FILES = [
     ("[time]\nsettle_damping = -1\n", "time.settle_damping = -1.0: must be >= 0"),
     ('[model]\nkind = "small-strain"\n', "model.kind = 'small-strain': must be one of "
      "'nonlinear', 'linear', 'linear-corotational'"),
-    ('[friction]\nlaw = "coulomb"\n', "friction.law = 'coulomb'"),
+    ('[friction]\nlaw = "kalker"\n', "friction.law = 'kalker': must be one of 'arctan', "
+     "'coulomb', 'stribeck', 'stribeck-arctan', 'none'"),
+    ("[friction]\nstatic_coefficient = -0.1\n", "friction.static_coefficient = -0.1: must be >= 0"),
+    ('[friction]\nstick_stiffness = "stiff"\n',
+     "friction.stick_stiffness = 'stiff': must be 'auto' or a number"),
+    ("[friction]\nstribeck_velocity = 0\n", "friction.stribeck_velocity = 0.0: must be > 0"),
+    ('[friction]\nlaw = "coulomb"\n[solver]\ncontact_quadrature = "gauss"\n',
+     "solver.contact_quadrature = 'gauss': must be 'nodal' or 'auto' with friction.law = "
+     "'coulomb'"),
     ("[output]\nevery = 0\n", "output.every = 0: must be >= 1"),
     ("[output]\nfields = 1\n", "output.fields = 1: must be true or false"),
     ("[output]\nprobes = [[1.0, 1.0]]\n",

@@ -104,7 +104,9 @@ def test_plane_strain_slice_reproduces_the_2d_model(solver):
 
 
 @pytest.mark.mpi
-def test_spinning_wheel_pushed_sideways_obeys_the_vector_friction_law():
+@pytest.mark.parametrize("law", ["arctan", pytest.param("coulomb", marks=pytest.mark.skipif(
+    MPI.COMM_WORLD.size > 1, reason="serial: 2 ranks are checked with the arctan law"))])
+def test_spinning_wheel_pushed_sideways_obeys_the_vector_friction_law(law):
     """Eq. (9) with s a vector: a wheel spun by a large moment (its patch slides, |s| ~ 1 m/s
     >> nu) and pushed sideways by a lateral axle force F_L = 0.05 W gets a friction force of
     magnitude kappa F_N (to 2 nu / (pi |s|) ~ 1e-4; bound 1e-3), opposite to the slip: the
@@ -113,19 +115,21 @@ def test_spinning_wheel_pushed_sideways_obeys_the_vector_friction_law():
     direction, the wheel tilts a little; measured 1 %, step to step 3 %), and the centre accelerates sideways by (F_L + F_lat) / m (momentum
     balance, 1 %; measured 0.02 %). kappa = 0.1 and a wide tyre keep the friction's tipping
     moment kappa F_N h well below the bedding's roll stiffness (a narrow tyre pushed harder
-    capsizes, as it should)."""
+    capsizes, as it should). Exact Coulomb (``law = "coulomb"``, the return mapping on the
+    disc |p_t| <= kappa p_n) gives every sliding node kappa p_n exactly; their sum falls short
+    of kappa F_N only as their slip directions spread (1e-4; measured 3e-6)."""
     width = 0.2
     sim = simulation(*COARSE_3D, *scaled_loads(width, moment=1450.0, axle_force=0.0),
                      "time.settle_time=0.15", "loads.ramp_time=0.02",
                      "friction.coefficient=0.1", f"loads.lateral_force={0.05 * sim_weight(width)}",
-                     "time.drive_time=0.06")
+                     "time.drive_time=0.06", f"friction.law={law}")
     sim.run()
     sc = sim.scene
     late = [r for r in sim.rows if r["t"] >= sim.end_time - 0.03]
     kappa = sc.friction.coefficient
     for r in late:
         assert math.hypot(r["tangential_force"], r["lateral_force"]) == pytest.approx(
-            kappa * r["normal_force"], rel=1e-3)
+            kappa * r["normal_force"], rel=1e-3 if law == "arctan" else 1e-4)
         assert r["slip_velocity"] < -0.5 and r["lateral_slip"] > 0.0
     mean = {k: np.mean([r[k] for r in late]) for k in late[0] if k != "phase"}
     assert mean["lateral_force"] / mean["tangential_force"] == pytest.approx(

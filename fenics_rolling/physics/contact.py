@@ -88,11 +88,6 @@ def arctan_friction_vector(p_n, slip, coefficient, regularisation_velocity):
     return -(2.0 * coefficient / math.pi) * p_n * ufl.atan(speed / nu) / speed * slip
 
 
-def slip_speed(slip):
-    """|s| of a scalar (2D) or vector (3D) slip."""
-    return ufl.sqrt(ufl.dot(slip, slip)) if len(slip.ufl_shape) else abs(slip)
-
-
 def stick_velocity(regularisation_velocity: float) -> float:
     """Slip speed below which a point counts as sticking (its friction unsaturated)."""
     return regularisation_velocity * math.tan(0.5 * math.pi * STICK_SATURATION)
@@ -101,11 +96,6 @@ def stick_velocity(regularisation_velocity: float) -> float:
 def in_contact(y, level):
     """1 where the tread point is below the support line, else 0."""
     return ufl.conditional(ufl.lt(y, level), 1.0, 0.0)
-
-
-def sticking(y, level, slip, threshold):
-    """1 where the point is in contact and slips slower than ``threshold``, else 0."""
-    return in_contact(y, level) * ufl.conditional(ufl.lt(slip_speed(slip), threshold), 1.0, 0.0)
 
 
 def rigid_winkler_half_width(load: float, radius: float, modulus: float) -> float:

@@ -13,7 +13,8 @@ Where each equation of the paper lives:
 - Eq. (5), inertia: ``delta_W_kin``; internal forces with the full F of Eq. (7):
   ``delta_W_int`` (St. Venant–Kirchhoff) and ``delta_W_visc`` (Kelvin–Voigt, Sec. 2);
 - gravity: ``delta_W_grav``; the axle loads on the hub: ``delta_W_ext``;
-- Eq. (2)-(4), (9), bedding and friction: ``contact_traction`` and ``delta_W_contact``;
+- Eq. (2)-(4), (9), bedding and friction: ``contact_traction`` (the law: ``physics.friction``)
+  and ``delta_W_contact``;
 - the settle phase's mass-proportional damping (numerical, not in the paper): ``delta_W_settle``.
 """
 
@@ -26,8 +27,8 @@ import numpy as np
 import ufl
 from dolfinx import fem
 
-from fenics_rolling import geometry
-from fenics_rolling.physics import contact, kinematics, materials
+from fenics_rolling import compat, geometry
+from fenics_rolling.physics import contact, friction, kinematics, materials
 
 
 def _constant(msh, value=0.0):
@@ -58,11 +59,23 @@ class SceneParameters:
     friction_coefficient: fem.Constant
     regularisation_velocity: fem.Constant
     stick_velocity: fem.Constant
+    static_coefficient: fem.Constant
+    stribeck_velocity: fem.Constant
+    stick_stiffness: fem.Constant
     line_mass: fem.Constant
     hub_length: fem.Constant
     hub_area: fem.Constant
     centre: fem.Constant
     mass_centre: fem.Constant
+
+    def friction_law(self, name: str, numbers: bool = False) -> friction.FrictionLaw:
+        """The friction law ``name`` with these Constants (UFL), or with their current values
+        (``numbers``: for numpy evaluation)."""
+        values = (self.friction_coefficient, self.static_coefficient, self.stribeck_velocity,
+                  self.regularisation_velocity, self.stick_stiffness)
+        if numbers:
+            values = tuple(float(c.value) for c in values)
+        return friction.FrictionLaw(name, *values)
 
     @classmethod
     def create(cls, msh, scene, centre) -> "SceneParameters":
@@ -74,6 +87,7 @@ class SceneParameters:
         values = (mat.lame_lambda, mat.lame_mu, mat.density, mat.retardation_time,
                   scene.bedding.modulus, scene.bedding.level, fr.coefficient,
                   fr.regularisation_velocity, contact.stick_velocity(fr.regularisation_velocity),
+                  fr.static_coefficient, fr.stribeck_velocity, fr.stick_stiffness,
                   scene.loads.axle_mass / (2.0 * math.pi * hub * width),
                   2.0 * math.pi * hub * width, math.pi * hub**2 * width)
         return cls(*(_constant(msh, v) for v in values),
@@ -143,21 +157,27 @@ def support_factor(u, N, counted_per: str):
     return contact.support_measure(kinematics.deformation_gradient(u), N)
 
 
-def contact_traction(X, u, v, level, modulus, coefficient, regularisation_velocity, law,
-                     factor=1.0):
+def contact_state(X, u, v, level, modulus, law, anchor=None):
+    """(p_n, s, p*) of a tread point: the bedding pressure k g per support length, the slip
+    s (``slip_velocity``) and, for an exact law (``physics.friction``), the stick spring's trial
+    traction -k_t (x - a) at the tangential position x of X + u and the anchor a (None else)."""
+    p_n = contact.bedding_pressure(X[1] + u[1], level, modulus)
+    trial = (law.trial_traction(slip_velocity(X + u), slip_velocity(anchor)) if law.exact
+             else None)
+    return p_n, slip_velocity(v), trial
+
+
+def contact_traction(X, u, v, level, modulus, law, factor=1.0, anchor=None):
     """Traction of the bedding on the tread per reference area (N/m^2 of reference tread):
-    (p_t, p_n) in 2D, (p_tx, p_n, p_tz) in 3D; ``factor``: the support length per reference
-    length (``support_factor``), by which the pressure k g per support length is counted."""
-    y = X[1] + u[1]
-    p_n = factor * contact.bedding_pressure(y, level, modulus)
-    s = slip_velocity(v)
+    (p_t, p_n) in 2D, (p_tx, p_n, p_tz) in 3D; ``law``: a ``friction.FrictionLaw``, whose
+    exact kinds read the stick ``anchor``; ``factor``: the support length per reference length
+    (``support_factor``), by which the pressure k g and the friction per support length are
+    counted."""
+    p_n, s, trial = contact_state(X, u, v, level, modulus, law, anchor)
+    p_t = law.traction(p_n, s, trial)
     if len(v) == 2:
-        p_t = 0.0 * p_n if law == "none" else contact.arctan_friction(
-            p_n, s, coefficient, regularisation_velocity)
-        return ufl.as_vector((p_t, p_n))
-    p_t = 0.0 * s if law == "none" else contact.arctan_friction_vector(
-        p_n, s, coefficient, regularisation_velocity)
-    return ufl.as_vector((p_t[0], p_n, p_t[1]))
+        return factor * ufl.as_vector((p_t, p_n))
+    return factor * ufl.as_vector((p_t[0], p_n, p_t[1]))
 
 
 def friction_power(traction, v):
@@ -193,8 +213,13 @@ class Measures:
     ds_tread: ufl.Measure
 
     @classmethod
-    def create(cls, msh, facet_tags, degree: int, contact_degree: int) -> "Measures":
+    def create(cls, msh, facet_tags, degree: int, contact_degree: int,
+               contact_rule: str = "gauss") -> "Measures":
+        """``contact_rule``: "gauss" (of ``contact_degree``) or "nodal" (at the tread's nodes,
+        ``compat.nodal_facet_metadata``) on the tread."""
         dx = ufl.Measure("dx", domain=msh, metadata={"quadrature_degree": degree})
         ds = ufl.Measure("ds", domain=msh, subdomain_data=facet_tags)
+        tread = ({"quadrature_degree": contact_degree} if contact_rule == "gauss" else
+                 compat.nodal_facet_metadata(msh.geometry.dim, msh.geometry.cmap.degree))
         return cls(dx, ds(geometry.HUB, metadata={"quadrature_degree": degree}),
-                   ds(geometry.TREAD, metadata={"quadrature_degree": contact_degree}))
+                   ds(geometry.TREAD, metadata=tread))

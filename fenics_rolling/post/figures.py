@@ -8,9 +8,9 @@ or interrupted run draws what it has) into PNGs in ``out``:
   slip velocities v_x of the probe points while they are in the patch (paper, Fig. 2);
 - ``fig3_trajectory.png``: the path of a tread particle (the probe nearest the tread) relative
   to the centre, with the undeformed support line dashed (Fig. 3);
-- ``fig4_forces.png``: F_N against F_T, and mu = F_T / F_N against s with the point-wise law
-  Eq. (9), -(2 kappa / pi) arctan(s / nu) (``physics.contact.arctan_friction`` at p_n = 1),
-  for the scene's kappa and nu (Fig. 4);
+- ``fig4_forces.png``: F_N against F_T, and mu = F_T / F_N against s with the scene's
+  point-wise friction law at p_n = 1 (Eq. (9), -(2 kappa / pi) arctan(s / nu), by default;
+  ``physics.friction.FrictionLaw.curve``) (Fig. 4);
 - ``patch.png``: the contact patch over time, the local slip velocity and the stick/slip state
   of every tread node in contact, along x - z1 (leading edge up for forward motion), with the
   patch edges;
@@ -35,7 +35,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from fenics_rolling.physics.contact import arctan_friction
+from fenics_rolling.physics.friction import FrictionLaw
 from fenics_rolling.run_folder import Run
 
 #: Fig. 2's exaggeration of the deviation of z1 from a straight line (the paper's factor).
@@ -143,6 +143,16 @@ def figure_trajectory(run: Run):
     return fig
 
 
+def _law_label(law: FrictionLaw) -> str:
+    """The legend of a friction law's curve."""
+    kappa = fr"$\kappa$ = {law.kappa_k:g}"
+    if law.name in ("stribeck", "stribeck-arctan"):
+        kappa = fr"$\kappa_k$ = {law.kappa_k:g}, $\kappa_s$ = {law.kappa_s:g}, $v_s$ = {law.v_s:g} m/s"
+    if law.exact:
+        return f"{law.name} (exact, sliding): {kappa}"
+    return fr"{'Eq. (9)' if law.name == 'arctan' else law.name}: {kappa}, $\nu$ = {law.nu:g} m/s"
+
+
 # -- Fig. 4 -------------------------------------------------------------------------------------
 def figure_forces(run: Run):
     """F_N against F_T; mu against s with Eq. (9)."""
@@ -155,12 +165,11 @@ def figure_forces(run: Run):
     slip, mu = s["slip_velocity"][drive], s["friction_ratio"][drive]
     ax2.plot(slip, mu, ".", ms=2.5, color="k", label=r"run: $\bar\mu = F_T/F_N$ vs $\bar s$")
     friction = run.scene.get("friction", {})
-    kappa = friction.get("coefficient", 1.0)
-    nu = friction.get("regularisation_velocity", 1e-4)
+    law = FrictionLaw.from_table(friction)
+    nu = law.nu
     span = max(np.nanmax(np.abs(slip)) if len(slip) else 0.0, 5.0 * nu)
     grid = np.linspace(-span, span, 401)
-    ax2.plot(grid, arctan_friction(1.0, grid, kappa, nu), color="tab:blue",
-             label=fr"Eq. (9): $\kappa$ = {kappa:g}, $\nu$ = {nu:g} m/s")
+    ax2.plot(grid, law.curve(grid), color="tab:blue", label=_law_label(law))
     ax2.set_xlabel(r"$\bar s$ (m/s)")
     ax2.set_ylabel(r"$\bar\mu$")
     ax2.legend(loc="best", fontsize="small")

@@ -25,6 +25,7 @@ from mpi4py import MPI
 
 from fenics_rolling import compat, run_folder
 from fenics_rolling.runner import EXIT_BAD_INPUT, EXIT_DIVERGED, versions
+from fenics_rolling.physics.friction import EXACT
 from fenics_rolling.scene import scene_to_dict
 
 #: contact.csv's columns: each tread facet in contact by its means (``SteadySolver.contact_rows``)
@@ -71,6 +72,12 @@ def _solve(scene, out, force, progress, comm, command):
     if scene.mesh.dim != 2:
         _say(comm, f"fenics-rolling: scene error: mesh.dim = {scene.mesh.dim}: {command} is "
                    "2D only (plane strain); set mesh.dim = 2", sys.stderr)
+        return folder, None, None, EXIT_BAD_INPUT
+    if scene.friction.law in EXACT:
+        _say(comm, f"fenics-rolling: scene error: friction.law = '{scene.friction.law}': "
+                   f"{command} needs a friction law of the slip velocity alone (the exact laws "
+                   "carry a stick history that a steady state has no time for); use 'arctan' or"
+                   " 'stribeck-arctan'", sys.stderr)
         return folder, None, None, EXIT_BAD_INPUT
     started = time.perf_counter()
     solver = SteadySolver(scene, comm)

@@ -97,8 +97,7 @@ class SteadyForms:
         young = problem.scene.material.young_modulus
         _, hub = problem.boundary_terms(u, self.velocity, du)
         self.traction = traction = forms.contact_traction(
-            X, u, self.velocity, c.level, c.modulus, c.friction_coefficient,
-            c.regularisation_velocity, problem.scene.friction.law, problem.support_factor(u))
+            X, u, self.velocity, c.level, c.modulus, problem.law, problem.support_factor(u))
         # streamline upwinding of the friction along the tread: the test function shifted
         # upstream by half an element's transit time, tau = h / (2 |Omega| R)
         self.upwind = fem.Constant(msh, np.float64(UPWIND))
@@ -171,5 +170,6 @@ class SteadyForms:
                 "tangential_force": traction[0] * m.ds_tread,
                 "pressure_slip": traction[1] * slip * m.ds_tread,
                 "contact_length": contact.in_contact(y, c.level) * m.ds_tread,
-                "stick_length": contact.sticking(y, c.level, slip, c.stick_velocity)
+                "stick_length": p.law.sticking(contact.bedding_pressure(y, c.level, c.modulus),
+                                               slip, stick_velocity=c.stick_velocity)
                 * m.ds_tread}

@@ -36,6 +36,7 @@ from petsc4py import PETSc
 
 from fenics_rolling import compat, geometry
 from fenics_rolling.physics.contact import rigid_winkler_half_width, stick_velocity
+from fenics_rolling.physics.friction import EXACT
 from fenics_rolling.steady.forms import SteadyForms
 
 #: Load factors of the static solve that starts every continuation (Omega = v = 0).
@@ -64,6 +65,9 @@ class SteadySolver:
 
         if scene.mesh.dim != 2:
             raise ValueError("mesh.dim = 3: the steady solver is 2D only (plane strain)")
+        if scene.friction.law in EXACT:
+            raise ValueError(f"friction.law = {scene.friction.law!r}: the steady solver needs a "
+                             "law of the slip velocity alone")
         # the gap is a transient's initial condition; a steady wheel rests on the bedding
         self.scene = dataclasses.replace(scene, wheel=dataclasses.replace(scene.wheel,
                                                                           initial_gap=0.0))
