@@ -38,8 +38,9 @@ PROBE_COLUMNS = ("t", "probe", "x", "y", "vx", "vy")
 #: node: global node number; theta: its reference angle from the lowest tread point (rad,
 #: positive counter-clockwise); x_rel: current x minus the centre z1 (m, positive ahead of the
 #: centre); y (m); slip: its velocity against the rigid support, v_x (m/s); pressure p_n and
-#: traction p_t of Eq. (9) (Pa); stick: 1 where |slip| < the stick velocity (p_t above 90 % of
-#: kappa p_n), else 0.
+#: traction p_t of the friction law (Pa; ``physics.friction``); stick: 1 where the node sticks,
+#: else 0: for the regularised laws |slip| < the stick velocity (p_t below 90 % of kappa p_n),
+#: for the exact laws |p_t| below kappa p_n (the stick branch of the return mapping).
 PATCH_COLUMNS = ("t", "node", "theta", "x_rel", "y", "slip", "pressure", "traction", "stick")
 #: In 3D also z (m), the lateral slip v_z (m/s) and the lateral traction p_tz (Pa).
 PATCH_COLUMNS_3D = ("z", "slip_z", "traction_z")

@@ -101,8 +101,11 @@ class Case:
 
     @property
     def last_error(self) -> str:
-        """The last line of the run's stderr (why it failed), or its exit status."""
-        return (self.stderr.strip().splitlines() or [f"exit {self.returncode}"])[-1]
+        """Why the run failed: the last line of its stderr that the run wrote ("fenics-rolling:
+        ..."; else the last that is not one of mpirun's rules of dashes), or its exit status."""
+        lines = [line for line in self.stderr.strip().splitlines() if line.strip("-= ")]
+        own = [line for line in lines if line.startswith("fenics-rolling:")]
+        return (own or lines or [f"exit {self.returncode}"])[-1]
 
 
 def case_overrides(overrides: Sequence[str]) -> list[str]:
@@ -132,7 +135,14 @@ def run_case(overrides: list[str], folder: str | os.PathLike, *, ranks: int = 1,
     except subprocess.TimeoutExpired as err:
         code, stderr = -1, (err.stderr or b"").decode() if isinstance(err.stderr, bytes) \
             else (err.stderr or "")
-    wall = time.perf_counter() - start
+    return read_case(overrides, folder, code, time.perf_counter() - start, stderr)
+
+
+def read_case(overrides: Sequence[str], folder: str | os.PathLike, code: int = 0,
+              wall: float = math.nan, stderr: str = "") -> Case:
+    """The ``Case`` of a run folder: just run (exit status ``code``, -1 for a timeout), or of
+    an earlier run of a study (``--reuse``: its status as its run.json has it)."""
+    folder = pathlib.Path(folder)
     summary = run_folder.read_json(folder / run_folder.SUMMARY)
     try:
         series = run_folder.read_csv(folder / run_folder.TIMESERIES)
@@ -145,7 +155,8 @@ def run_case(overrides: list[str], folder: str | os.PathLike, *, ranks: int = 1,
         if status == "running":          # killed without writing its end
             status = STATUS_BY_CODE.get(code, f"exit {code}")
     return Case(list(overrides), folder, status, code, wall,
-                run_folder.Run(folder, summary, series, {}, {}), stderr)
+                run_folder.Run(folder, summary, series, {}, {}), stderr or summary.get(
+                    "message", ""))
 
 
 def run_all(cases: Mapping[str, Sequence[str]], root: str | os.PathLike, *, ranks: int = 1,
@@ -281,6 +292,18 @@ def pyplot():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def finite(value):
+    """``value`` with every nan or inf float replaced by None, through dicts and lists: data
+    for strict JSON."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [finite(v) for v in value]
+    return value
 
 
 def fmt(value, spec: str = ".2e") -> str:

@@ -397,7 +397,7 @@ def main(argv=None) -> int:
         draw_spectrogram(out, scene_name, cases[f"{scene_name}/reference"].folder)
     report["elapsed"] = time.perf_counter() - started
     (out / "vibrations.json").write_text(
-        json.dumps(_finite(report), indent=1, default=_plain, allow_nan=False) + "\n")
+        json.dumps(study.finite(report), indent=1, default=_plain, allow_nan=False) + "\n")
     csv_rows = [{"scene": r["scene"], "frequency_hz": r["frequency"],
                  "relative_amplitude": r["relative"], "verdict": r["verdict"],
                  "match": "; ".join(r["match"]), "strongest_in": r["strongest"],
@@ -435,17 +435,6 @@ class _Finished:
         self.status = meta.get("status", "missing")
         self.completed = self.status == "completed"
         self.wall_time = meta.get("timings", {}).get("total", math.nan)
-
-
-def _finite(value):
-    """``value`` with every nan or inf float replaced by None (strict JSON)."""
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    return value
 
 
 def _plain(value):

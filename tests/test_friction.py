@@ -1,8 +1,13 @@
 """The friction laws (``physics.friction``): exact Coulomb's return mapping and its history, the
 Stribeck laws, and runs against closed forms: rolling without slip, sliding at kappa N / m, a
-locked wheel pushed until it slides, the arctan law's convergence to exact Coulomb."""
+locked wheel pushed until it slides, the arctan law's convergence to exact Coulomb (pointwise,
+in sliding, and ``studies/regularisation.py --smoke``). Serial = 2 ranks with the stick anchors:
+tests/test_cli.py and tests/test_checkpoint.py; 3D: tests/test_wheel_3d.py."""
 
+import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -10,7 +15,9 @@ import ufl
 from dolfinx import fem, mesh
 from mpi4py import MPI
 
-from conftest import annulus_mass, annulus_polar_inertia, column, simulation, slope
+from conftest import (ROOT, SUBPROCESS_ENV, annulus_mass, annulus_polar_inertia, column,
+                      simulation, slope)
+from fenics_rolling import run_folder
 from fenics_rolling.physics.friction import FrictionLaw
 
 MSH = mesh.create_unit_square(MPI.COMM_SELF, 1, 1)
@@ -151,12 +158,14 @@ def test_locked_wheel_pushed_sticks_then_slides_at_coulomb():
     assert slope(t_s, v) == pytest.approx((force - kappa * f_n[sliding].mean()) / mass, rel=1e-2)
 
 
-def test_small_moment_rolls_without_slip_under_exact_coulomb():
+@pytest.mark.parametrize("kind", ["nonlinear", "linear-corotational"])
+def test_small_moment_rolls_without_slip_under_exact_coulomb(kind):
     """Stiff wheel, high friction, small moment, exact Coulomb: a = M R / (J + m R^2) (1 %, as
     for the arctan law in test_dynamics; measured 0.55 %), and the patch sticks (the median
-    stick fraction over the drive: 1.0)."""
+    stick fraction over the drive: 1.0); for the nonlinear and the corotational linear kind
+    (whose condensed solver takes the exact law's contact block as it is)."""
     M = 150.0
-    sim = simulation("friction.law=coulomb", "material.young_modulus=1e9",
+    sim = simulation("friction.law=coulomb", f"model.kind={kind}", "material.young_modulus=1e9",
                      "material.retardation_time=0.0", "bedding.modulus=1e9",
                      "friction.coefficient=1.0", f"loads.moment={M}", "loads.axle_force=0.0",
                      "time.settle_time=0.1", "loads.ramp_time=0.03", "time.drive_time=0.25")
@@ -196,3 +205,36 @@ def test_large_moment_slides_at_kappa_n_over_m_and_arctan_converges_at_first_ord
             deficit[nu] = np.mean(kappa - f_t / f_n)
     assert math.log10(deficit[1e-2] / deficit[1e-3]) == pytest.approx(1.0, abs=0.15)
 
+
+
+@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own processes")
+def test_regularisation_study_smoke(tmp_path):
+    """``studies/regularisation.py --smoke``: the coarse default scene's exact Coulomb reference
+    and the arctan law at nu = 1e-2 and 1e-3 (same nodal rule). The reference's mu-bar stays
+    below kappa; the arctan law's errors in F_T and mu-bar fall by more than 5 times over the
+    decade of nu (measured 25 and 28 times: observed orders 1.4); the files are written. A bad
+    --set ends the study with one line and exit status 2 before any case runs."""
+    out = tmp_path / "regularisation"
+    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "regularisation.py"),
+                           "--smoke", "--out", str(out)], cwd=ROOT, env=SUBPROCESS_ENV,
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    report = json.loads((out / "regularisation.json").read_text())
+    scene = report["scenes"]["default"]
+    assert all(c["status"] == "completed" for c in scene["cases"].values())
+    assert scene["reference"] == "coulomb_kt=1e+10"
+    assert 0.0 < scene["cases"]["coulomb_kt=1e+10"]["friction_ratio"] <= 1.0
+    for name in ("tangential_force", "friction_ratio"):
+        assert scene["errors"]["arctan_nu=0.01"][name] \
+            > 5.0 * scene["errors"]["arctan_nu=0.001"][name] > 0.0
+        assert math.isfinite(scene["orders_nu"][name])
+    assert (out / "regularisation.png").stat().st_size > 0
+    assert len(run_folder.read_csv(out / "regularisation.csv", text_columns=(
+        "scene", "case", "status"))["case"]) == 4
+    bad = subprocess.run([sys.executable, str(ROOT / "studies" / "regularisation.py"),
+                          "--smoke", "--out", str(tmp_path / "bad"), "--set",
+                          "friction.stick_stiffness=-1"], cwd=ROOT, env=SUBPROCESS_ENV,
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2
+    assert bad.stderr.strip().splitlines() == [
+        "studies/regularisation.py: scene error: friction.stick_stiffness = -1.0: must be > 0"]
