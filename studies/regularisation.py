@@ -27,7 +27,8 @@ Scenes: ``default`` (the paper's scene: the friction nearly saturated, mu-bar ~ 
 ``rolling`` (the default wheel under M = 300 N m/m and no axle force: it rolls with a large
 stick zone, the regime where creep shows). Full: the 1 s drive, nu = 1e-2 ... 1e-6 m/s,
 k_t = 1e10, 1e11, 1e12 Pa/m; ``--quick``: a 0.4 s drive, nu = 1e-2 ... 1e-4, k_t = 1e10, 1e11;
-``--smoke`` (tests): the coarse mesh, a 0.15 s drive, nu = 1e-2 and 1e-3, k_t = 1e10.
+``--smoke`` (tests): the coarse mesh, a 0.15 s drive, nu = 1e-2 and 1e-3, k_t = 1e10, no
+Gauss case.
 
 Writes into ``--out`` (default results/regularisation): ``regularisation.json``,
 ``regularisation.csv`` (a row per case) and ``regularisation.png`` (the errors against nu and
@@ -78,9 +79,10 @@ LABELS = {"slip_velocity": r"$\bar s$", "tangential_force": r"$F_T$",
           "stick_centre": r"stick centre $x/a$"}
 
 
-def cases_of(scene: str, base: list[str], nus, stiffnesses) -> dict[str, list[str]]:
+def cases_of(scene: str, base: list[str], nus, stiffnesses, gauss: bool = True
+             ) -> dict[str, list[str]]:
     """The cases of one scene: exact Coulomb at each k_t, arctan at each nu (nodal rule), and
-    arctan at the scene's nu with the Gauss rule."""
+    (``gauss``) arctan at the scene's nu with the Gauss rule."""
     cases = {f"{scene}/coulomb_kt={k:g}": [*base, "friction.law=coulomb",
                                            f"friction.stick_stiffness={k}"]
              for k in stiffnesses}
@@ -88,8 +90,9 @@ def cases_of(scene: str, base: list[str], nus, stiffnesses) -> dict[str, list[st
         cases[f"{scene}/arctan_nu={nu:g}"] = [*base, "friction.law=arctan",
                                               "solver.contact_quadrature=nodal",
                                               f"friction.regularisation_velocity={nu}"]
-    cases[f"{scene}/arctan_gauss"] = [*base, "friction.law=arctan",
-                                      "solver.contact_quadrature=gauss"]
+    if gauss:
+        cases[f"{scene}/arctan_gauss"] = [*base, "friction.law=arctan",
+                                          "solver.contact_quadrature=gauss"]
     return cases
 
 
@@ -170,7 +173,7 @@ def analyse(results: dict, nus, stiffnesses, gauss_nu: float) -> dict:
     ref = results[ref_name] if ref_name else {}
     errs = {name: errors(ref, r) for name, r in results.items()}
     errs["gauss_vs_nodal"] = errors(results.get(f"arctan_nu={gauss_nu:g}", {}),
-                                    results["arctan_gauss"])
+                                    results.get("arctan_gauss", {}))
     softer = exact[:-1]
     return {"reference": ref_name, "nu": [f"{nu:g}" for nu in nus],
             "stick_stiffness": [f"{k:g}" for k in stiffnesses], "cases": results,
@@ -237,7 +240,7 @@ def main(argv=None) -> int:
     runs = {}
     for scene, extra in scenes.items():
         runs.update(cases_of(scene, [*args.overrides, *DRIVE[args.mode], *extra], nus,
-                             stiffnesses))
+                             stiffnesses, gauss=args.mode != "smoke"))
     scene_of = study.check_scenes(PROG, args.overrides, runs)
     flat = {name.replace("/", "__"): items for name, items in runs.items()}
     if args.reuse:
@@ -251,10 +254,10 @@ def main(argv=None) -> int:
     for scene in scenes:
         results = {name.split("__", 1)[1]: measure(case) for name, case in cases.items()
                    if name.startswith(scene + "__")}
-        gauss_nu = scene_of[f"{scene}/arctan_gauss"].friction.regularisation_velocity
-        rep = report["scenes"][scene] = analyse(results, nus, stiffnesses, gauss_nu)
-        rep["default_stiffness"] = (STICK_STIFFNESS_FACTOR
-                                    * scene_of[f"{scene}/arctan_gauss"].bedding.modulus)
+        own = scene_of[f"{scene}/coulomb_kt={stiffnesses[0]:g}"]
+        rep = report["scenes"][scene] = analyse(results, nus, stiffnesses,
+                                                own.friction.regularisation_velocity)
+        rep["default_stiffness"] = STICK_STIFFNESS_FACTOR * own.bedding.modulus
         for name, r in results.items():
             rows.append({"scene": scene, "case": name, **{k: r.get(k, math.nan) for k in (
                 "status", *MEASURES, "iterations_per_step", "failed_solves", "total_per_step")},

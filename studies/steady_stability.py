@@ -174,17 +174,26 @@ def figures(rows, out):
 
 class Parser(argparse.ArgumentParser):
     def error(self, message):
-        study.fail(PROG, message)
+        study.fail(self.prog, message)
+
+
+def make_parser(prog: str, description: str, out: str, quick: str, modes: int) -> Parser:
+    """The options of a serial steady-state study: --out, --force, --quick, --modes, --set
+    (a bad one: one line, exit 2)."""
+    parser = Parser(prog=prog, description=description)
+    parser.add_argument("--out", default=out)
+    parser.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    parser.add_argument("--quick", action="store_true", help=quick)
+    parser.add_argument("--modes", type=int, default=modes,
+                        help=f"modes per spectrum (default {modes})")
+    parser.add_argument("--set", action="append", default=[], dest="overrides",
+                        metavar="SECTION.KEY=VALUE", help="an override for every case")
+    return parser
 
 
 def main(argv=None) -> int:
-    parser = Parser(prog=PROG, description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="results/steady_stability")
-    parser.add_argument("--force", action="store_true", help="write into a non-empty --out")
-    parser.add_argument("--quick", action="store_true", help="a short version (16 cases, ~3.5 min)")
-    parser.add_argument("--modes", type=int, default=8, help="modes per spectrum (default 8)")
-    parser.add_argument("--set", action="append", default=[], dest="overrides",
-                        metavar="SECTION.KEY=VALUE", help="an override for every case")
+    parser = make_parser(PROG, __doc__.splitlines()[0], "results/steady_stability",
+                         "a short version (16 cases, ~3.5 min)", 8)
     args = parser.parse_args(argv)
     if args.modes < 4:
         parser.error(f"--modes {args.modes}: must be >= 4")

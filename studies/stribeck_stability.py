@@ -23,7 +23,6 @@ into ``--out`` (default results/stribeck_stability). Serial:
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import pathlib
@@ -37,11 +36,12 @@ sys.path.insert(0, str(ROOT / "studies"))
 from fenics_rolling import study  # noqa: E402
 from fenics_rolling.run_folder import write_csv  # noqa: E402
 from fenics_rolling.scene import SceneError, load_scene  # noqa: E402
-from steady_stability import chain  # noqa: E402
+from steady_stability import chain, make_parser  # noqa: E402
 
 PROG = "studies/stribeck_stability.py"
 KINETIC, STRIBECK_VELOCITY = 0.5, 0.01
-STATIC = {"full": (0.5, 0.6, 0.75, 1.0, 1.5, 2.0, 3.0, 3.5, 4.0, 4.5, 5.0), "quick": (0.5, 0.75, 5.0)}
+STATIC = {"full": (0.5, 0.6, 0.75, 1.0, 1.5, 2.0, 3.0, 3.5, 4.0, 4.5, 5.0),
+          "quick": (0.5, 0.75, 5.0)}
 POINT = (1.0, 0.01)
 BASE = ["mesh.size=0.02", "mesh.tread_size=0.01", "output.probes=[]",
         "friction.law=stribeck-arctan", f"friction.coefficient={KINETIC}",
@@ -49,11 +49,6 @@ BASE = ["mesh.size=0.02", "mesh.tread_size=0.01", "output.probes=[]",
 COLUMNS = ("case", "status", "static_coefficient", "falling_slope", "slip_ratio",
            "friction_ratio", "stick_fraction", "growing_elastic", "lead_real", "lead_imag",
            "lead_frequency_hz", "bounce_real", "pitch_real", "steady_s", "eigen_s", "message")
-
-
-class Parser(argparse.ArgumentParser):
-    def error(self, message):
-        study.fail(PROG, message)
 
 
 def draw(rows, out):
@@ -89,13 +84,8 @@ def draw(rows, out):
 
 
 def main(argv=None) -> int:
-    parser = Parser(prog=PROG, description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="results/stribeck_stability")
-    parser.add_argument("--force", action="store_true", help="write into a non-empty --out")
-    parser.add_argument("--quick", action="store_true", help="three cases")
-    parser.add_argument("--modes", type=int, default=12, help="modes per spectrum (default 12)")
-    parser.add_argument("--set", action="append", default=[], dest="overrides",
-                        metavar="SECTION.KEY=VALUE", help="an override for every case")
+    parser = make_parser(PROG, __doc__.splitlines()[0], "results/stribeck_stability",
+                         "three cases", 16)
     args = parser.parse_args(argv)
     try:
         for static in STATIC["full"]:

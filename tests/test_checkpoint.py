@@ -27,13 +27,14 @@ def _simulation(folder=None, stop_at=None, law="arctan"):
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("law", ["arctan", "coulomb"])
-def test_a_resumed_run_reproduces_the_uninterrupted_one(shared_tmp, law):
+def test_a_resumed_run_reproduces_the_uninterrupted_one(shared_tmp):
     """Stopped at step 30 (settling, "auto" damping adapting) and at step 115 (driving, stick
     and slip), resumed each time from the checkpoint written at the stop: every column of every
     row equals the uninterrupted run's to round-off (1e-10 of the column's scale; the state,
     the integrator's history, the audit, the step control and the condensed solver's cached
-    factors are all restored, and exact Coulomb's stick anchors). Serially and on 2 ranks."""
+    factors are all restored, and exact Coulomb's stick anchors: the run is exact Coulomb's, the
+    state that holds more than the arctan law's). Serially and on 2 ranks."""
+    law = "coulomb"
     reference = _simulation(law=law)
     reference.run()
     first = _simulation(shared_tmp, stop_at=30, law=law)

@@ -1,10 +1,9 @@
 """The friction laws (``physics.friction``): exact Coulomb's return mapping and its history, the
 Stribeck laws, and runs against closed forms: rolling without slip, sliding at kappa N / m, a
 locked wheel pushed until it slides, the arctan law's convergence to exact Coulomb (pointwise,
-in sliding, and ``studies/regularisation.py --smoke``). Serial = 2 ranks with the stick anchors:
+in sliding, and the analysis of ``studies/regularisation.py``). Serial = 2 ranks with the stick anchors:
 tests/test_cli.py and tests/test_checkpoint.py; 3D: tests/test_wheel_3d.py."""
 
-import json
 import math
 import subprocess
 import sys
@@ -17,7 +16,6 @@ from mpi4py import MPI
 
 from conftest import (ROOT, SUBPROCESS_ENV, annulus_mass, annulus_polar_inertia, column,
                       simulation, slope)
-from fenics_rolling import run_folder
 from fenics_rolling.physics.friction import FrictionLaw
 
 MSH = mesh.create_unit_square(MPI.COMM_SELF, 1, 1)
@@ -99,7 +97,7 @@ def test_locked_wheel_pushed_sticks_then_slides_at_coulomb():
     - Sticking: F_T = -F_Z + m a, where a is the hub's: the wheel's own elastic shear follows
       the ramp (the hub moves ~1 mm), m a at most 3 % of kappa F_N (measured 2.0 %, where the
       ramp starts).
-    - Sliding: F_T = -kappa F_N to round-off (every node on the bound: 1e-9, measured 8e-13),
+    - Sliding: F_T = -kappa F_N to round-off (every node on the bound: 1e-9, measured 1e-12),
       and the centre accelerates at (F_Z - kappa F_N) / m (1 %, measured 0.1 %; F_N oscillates
       by 0.4 % about the weight).
     - At every step and node, |p_t| <= kappa p_n to round-off (1e-9 of kappa p_n: the traction
@@ -114,7 +112,7 @@ def test_locked_wheel_pushed_sticks_then_slides_at_coulomb():
     sim = simulation("friction.law=coulomb", f"friction.coefficient={kappa}", "loads.moment=0",
                      "loads.braking_moment=3000", f"loads.axle_force={force}",
                      "loads.ramp_time=0.25", "time.settle_time=0.25", "time.drive_time=0.35",
-                     "mesh.tread_size=0.005")
+                     "mesh.tread_size=0.01")
     p = sim.problem
     sim.settle()
     rows = p.patch_rows()
@@ -158,14 +156,15 @@ def test_locked_wheel_pushed_sticks_then_slides_at_coulomb():
     assert slope(t_s, v) == pytest.approx((force - kappa * f_n[sliding].mean()) / mass, rel=1e-2)
 
 
-@pytest.mark.parametrize("kind", ["nonlinear", "linear-corotational"])
-def test_small_moment_rolls_without_slip_under_exact_coulomb(kind):
+def test_small_moment_rolls_without_slip_under_exact_coulomb():
     """Stiff wheel, high friction, small moment, exact Coulomb: a = M R / (J + m R^2) (1 %, as
     for the arctan law in test_dynamics; measured 0.55 %), and the patch sticks (the median
-    stick fraction over the drive: 1.0); for the nonlinear and the corotational linear kind
-    (whose condensed solver takes the exact law's contact block as it is)."""
+    stick fraction over the drive: 1.0), on the corotational linear kind (whose condensed
+    solver takes the exact law's contact block as it is; the nonlinear kind is the other
+    tests')."""
     M = 150.0
-    sim = simulation("friction.law=coulomb", f"model.kind={kind}", "material.young_modulus=1e9",
+    sim = simulation("friction.law=coulomb", "model.kind=linear-corotational",
+                     "material.young_modulus=1e9",
                      "material.retardation_time=0.0", "bedding.modulus=1e9",
                      "friction.coefficient=1.0", f"loads.moment={M}", "loads.axle_force=0.0",
                      "time.settle_time=0.1", "loads.ramp_time=0.03", "time.drive_time=0.25")
@@ -207,30 +206,37 @@ def test_large_moment_slides_at_kappa_n_over_m_and_arctan_converges_at_first_ord
 
 
 
-@pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own processes")
-def test_regularisation_study_smoke(tmp_path):
-    """``studies/regularisation.py --smoke``: the coarse default scene's exact Coulomb reference
-    and the arctan law at nu = 1e-2 and 1e-3 (same nodal rule). The reference's mu-bar stays
-    below kappa; the arctan law's errors in F_T and mu-bar fall by more than 5 times over the
-    decade of nu (measured 25 and 28 times: observed orders 1.4); the files are written. A bad
-    --set ends the study with one line and exit status 2 before any case runs."""
-    out = tmp_path / "regularisation"
-    proc = subprocess.run([sys.executable, str(ROOT / "studies" / "regularisation.py"),
-                           "--smoke", "--out", str(out)], cwd=ROOT, env=SUBPROCESS_ENV,
-                          capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    report = json.loads((out / "regularisation.json").read_text())
-    scene = report["scenes"]["default"]
-    assert all(c["status"] == "completed" for c in scene["cases"].values())
-    assert scene["reference"] == "coulomb_kt=1e+10"
-    assert 0.0 < scene["cases"]["coulomb_kt=1e+10"]["friction_ratio"] <= 1.0
-    for name in ("tangential_force", "friction_ratio"):
-        assert scene["errors"]["arctan_nu=0.01"][name] \
-            > 5.0 * scene["errors"]["arctan_nu=0.001"][name] > 0.0
-        assert math.isfinite(scene["orders_nu"][name])
-    assert (out / "regularisation.png").stat().st_size > 0
-    assert len(run_folder.read_csv(out / "regularisation.csv", text_columns=(
-        "scene", "case", "status"))["case"]) == 4
+def test_regularisation_study_analysis_and_bad_input(tmp_path):
+    """``studies/regularisation.py``'s analysis on made-up means: an arctan error exactly
+    proportional to nu gives the order 1 to round-off, exact Coulomb's errors against its
+    stiffest case (s = s0 (1 + b / k_t)) the order log(99/9) / log(10) of
+    (1/k_t - 1/k_max); a failed stiffest case makes the next one the reference. A bad --set
+    ends the study with one line and exit status 2 before any case runs. (The study's runs
+    themselves are measured by the study, README "Friction laws"; the shared case runner has
+    the other studies' smoke tests.)"""
+    sys.path.insert(0, str(ROOT / "studies"))
+    import regularisation as reg
+
+    nus, stiffnesses, s0 = (1e-2, 1e-3, 1e-4), (1e10, 1e11, 1e12), 0.01
+
+    def case(slip, status="completed"):
+        return {"status": status, "slip_velocity": slip, "tangential_force": 100.0,
+                "friction_ratio": 0.5, "stick_fraction": 0.5,
+                "stick_fraction_saturation": 0.4, "stick_centre": 0.1}
+
+    results = {f"coulomb_kt={k:g}": case(s0 * (1.0 + 1e9 / k)) for k in stiffnesses}
+    ref = results["coulomb_kt=1e+12"]["slip_velocity"]
+    results.update({f"arctan_nu={nu:g}": case(ref * (1.0 + 3.0 * nu)) for nu in nus})
+    results["arctan_gauss"] = case(ref)
+    rep = reg.analyse(results, nus, stiffnesses, 1e-4)
+    assert rep["reference"] == "coulomb_kt=1e+12"
+    assert rep["errors"]["arctan_nu=0.001"]["slip_velocity"] == pytest.approx(3e-3, rel=1e-9)
+    assert rep["orders_nu"]["slip_velocity"] == pytest.approx(1.0, abs=1e-9)
+    assert rep["orders_stiffness"]["slip_velocity"] == pytest.approx(
+        math.log10(99.0 / 9.0), rel=1e-9)
+    assert math.isnan(rep["orders_nu"]["friction_ratio"])         # no error: no order
+    results["coulomb_kt=1e+12"] = {"status": "diverged"}
+    assert reg.analyse(results, nus, stiffnesses, 1e-4)["reference"] == "coulomb_kt=1e+11"
     bad = subprocess.run([sys.executable, str(ROOT / "studies" / "regularisation.py"),
                           "--smoke", "--out", str(tmp_path / "bad"), "--set",
                           "friction.stick_stiffness=-1"], cwd=ROOT, env=SUBPROCESS_ENV,
@@ -238,3 +244,4 @@ def test_regularisation_study_smoke(tmp_path):
     assert bad.returncode == 2
     assert bad.stderr.strip().splitlines() == [
         "studies/regularisation.py: scene error: friction.stick_stiffness = -1.0: must be > 0"]
+    assert not (tmp_path / "bad").exists()

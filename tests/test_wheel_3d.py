@@ -31,18 +31,22 @@ def simulation(*overrides: str) -> Simulation:
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("kind", MODEL_KINDS)
-def test_settled_3d_wheel_carries_its_weight(kind):
+@pytest.mark.parametrize(("kind", "law"), [(kind, "arctan") for kind in MODEL_KINDS]
+                         + [("nonlinear", "coulomb")])
+def test_settled_3d_wheel_carries_its_weight(kind, law):
     """After the settle, the integrated bedding force equals the weight to 1e-3 (the issue's
     tolerance; the settle's own at-rest test uses the same bound, and the creeping patch's
     drag on the settle damping is ~1e-4 W). The weight is the discrete tyre's: its mass
     matches rho pi (R^2 - r_h^2) w to 1e-3 on this P2 mesh (curved cells; the geometry test
     has 1e-4 on a finer one). A symmetric wheel gets no lateral force: below 1e-3 W (the
     unstructured mesh is not mirror-symmetric in z; measured 3e-4 W). For every model kind
-    (the corotational one turns its frame with the best-fit 3D rotation)."""
+    (the corotational one turns its frame with the best-fit 3D rotation). Under exact Coulomb
+    (the return mapping onto the disc |p_t| <= kappa p_n, (x, z) anchors at every node, also
+    on 2 ranks) the same, every node of the patch within the disc to round-off (1e-9) and the
+    settled patch sticking."""
     width = 0.1
     sim = simulation(*COARSE_3D, *scaled_loads(width), "time.settle_time=0.15",
-                     "loads.ramp_time=0.05", f"model.kind={kind}")
+                     "loads.ramp_time=0.05", f"model.kind={kind}", f"friction.law={law}")
     sc = sim.scene
     exact = sc.material.density * math.pi * (sc.wheel.outer_radius**2
                                              - sc.wheel.hub_radius**2) * width
@@ -54,7 +58,15 @@ def test_settled_3d_wheel_carries_its_weight(kind):
     assert abs(row["lateral_force"]) < 1e-3 * sim.weight
     # it sank onto the bedding by about the 2D section's sink (a few mm), centred in z
     assert 1e-3 < sc.reference_centre[1] - row["z2"] < 2e-2
-    assert abs(row["z3"]) < 1e-6
+    # exact Coulomb holds where the patch stuck as it landed: the mesh's asymmetry (the
+    # lateral force above) shifts the tyre by a few tens of micrometres first (measured 1.8e-5
+    # m), which the arctan law's creep takes back
+    assert abs(row["z3"]) < (1e-6 if law == "arctan" else 1e-4)
+    rows = sim.problem.patch_rows()        # rank 0 gathers (collective)
+    if law == "coulomb" and rows is not None:
+        traction = np.hypot(rows[:, 6], rows[:, 10])
+        assert np.all(traction <= (1.0 + 1e-9) * sc.friction.coefficient * rows[:, 5])
+        assert row["stick_fraction"] > 0.5
 
 
 @pytest.mark.mpi
@@ -104,9 +116,7 @@ def test_plane_strain_slice_reproduces_the_2d_model(solver):
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("law", ["arctan", pytest.param("coulomb", marks=pytest.mark.skipif(
-    MPI.COMM_WORLD.size > 1, reason="serial: 2 ranks are checked with the arctan law"))])
-def test_spinning_wheel_pushed_sideways_obeys_the_vector_friction_law(law):
+def test_spinning_wheel_pushed_sideways_obeys_the_vector_friction_law():
     """Eq. (9) with s a vector: a wheel spun by a large moment (its patch slides, |s| ~ 1 m/s
     >> nu) and pushed sideways by a lateral axle force F_L = 0.05 W gets a friction force of
     magnitude kappa F_N (to 2 nu / (pi |s|) ~ 1e-4; bound 1e-3), opposite to the slip: the
@@ -115,21 +125,19 @@ def test_spinning_wheel_pushed_sideways_obeys_the_vector_friction_law(law):
     direction, the wheel tilts a little; measured 1 %, step to step 3 %), and the centre accelerates sideways by (F_L + F_lat) / m (momentum
     balance, 1 %; measured 0.02 %). kappa = 0.1 and a wide tyre keep the friction's tipping
     moment kappa F_N h well below the bedding's roll stiffness (a narrow tyre pushed harder
-    capsizes, as it should). Exact Coulomb (``law = "coulomb"``, the return mapping on the
-    disc |p_t| <= kappa p_n) gives every sliding node kappa p_n exactly; their sum falls short
-    of kappa F_N only as their slip directions spread (1e-4; measured 3e-6)."""
+    capsizes, as it should)."""
     width = 0.2
     sim = simulation(*COARSE_3D, *scaled_loads(width, moment=1450.0, axle_force=0.0),
                      "time.settle_time=0.15", "loads.ramp_time=0.02",
                      "friction.coefficient=0.1", f"loads.lateral_force={0.05 * sim_weight(width)}",
-                     "time.drive_time=0.06", f"friction.law={law}")
+                     "time.drive_time=0.06")
     sim.run()
     sc = sim.scene
     late = [r for r in sim.rows if r["t"] >= sim.end_time - 0.03]
     kappa = sc.friction.coefficient
     for r in late:
         assert math.hypot(r["tangential_force"], r["lateral_force"]) == pytest.approx(
-            kappa * r["normal_force"], rel=1e-3 if law == "arctan" else 1e-4)
+            kappa * r["normal_force"], rel=1e-3)
         assert r["slip_velocity"] < -0.5 and r["lateral_slip"] > 0.0
     mean = {k: np.mean([r[k] for r in late]) for k in late[0] if k != "phase"}
     assert mean["lateral_force"] / mean["tangential_force"] == pytest.approx(

@@ -169,9 +169,10 @@ class FrictionLaw:
 
     def sticking(self, p_n, slip, trial=None, stick_velocity=None):
         """1 where a point in contact sticks, else 0: the exact laws' stick branch
-        (|p*| < kappa p_n, by more than ``STICK_TOLERANCE``: after the step's anchor update p* is
-        the traction itself, at the bound to round-off where the point slips); for the regularised laws |s| < ``stick_velocity``
-        (``contact.stick_velocity``, where the friction is below 0.9 of its bound)."""
+        (|p*| < kappa p_n, by more than ``STICK_TOLERANCE``: after the step's anchor update p*
+        is the traction itself, at the bound to round-off where the point slips); for the
+        regularised laws |s| < ``stick_velocity`` (``contact.stick_velocity``, where the
+        friction is below 0.9 of its bound)."""
         if self.exact:
             norm, limit = _norm(trial), (1.0 - STICK_TOLERANCE) * self.bound(p_n, slip)
         else:
