@@ -63,6 +63,7 @@ study: setup
 	$(PY) studies/work_precision.py --quick --force
 	$(PY) studies/stability_map.py --quick --force
 	$(PY) studies/vibrations.py --quick --force
+	$(PY) studies/regularisation.py --quick --force
 
 clean:
 	rm -rf $(VENV) results *.egg-info
