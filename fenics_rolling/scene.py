@@ -20,8 +20,8 @@ axle_force_amplitude (N/m), axle_force_frequency (Hz), ramp_time (s); ``time``: 
 settle_time, drive_time (s), integrator, rho_inf, settle_damping (1/s or "auto"),
 initial_speed (m/s); ``model``: kind, sides; ``output``: every, probes (m), fields;
 ``solver``: snes_type, linear_solver, max_iterations, force_tolerance, max_retries,
-quadrature_degree, contact_quadrature_degree, contact_quadrature; ``steady``: speed (m/s), angular_velocity
-(rad/s), slip_ratio, moment (N m/m), modes, continuation_steps (exactly one of
+quadrature_degree, contact_quadrature_degree, contact_quadrature; ``steady``: speed (m/s),
+angular_velocity (rad/s), slip_ratio, moment (N m/m), modes, continuation_steps (exactly one of
 angular_velocity, slip_ratio and moment is a number, the others "none"; naming one in a file or
 by ``--set`` makes those of them not named there "none"). Keys without a unit are
 dimensionless; each section's docstring says what its keys mean and allow.

@@ -279,3 +279,20 @@ def test_a_moment_friction_cannot_transmit_has_no_steady_state(tmp_path, capsys)
     assert "no steady state" in capsys.readouterr().err
     if MPI.COMM_WORLD.rank == 0:
         assert json.loads((tmp_path / "out" / "steady.json").read_text())["converged"] is False
+
+
+@pytest.mark.parametrize("law", ["coulomb", "stribeck"])
+def test_an_exact_friction_law_is_refused_with_one_line(tmp_path, capsys, law):
+    """A steady state has no stick history: steady and stability refuse the exact laws (one
+    line, exit status 2) before building anything, and name the laws they take."""
+    from fenics_rolling.steady import commands
+
+    scene = load_scene(None, STEADY + [f"friction.law={law}"])
+    code = commands.stability(scene, str(tmp_path / "out"), progress=False)
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    if MPI.COMM_WORLD.rank == 0:
+        assert err == [f"fenics-rolling: scene error: friction.law = '{law}': stability needs a "
+                       "friction law of the slip velocity alone (the exact laws carry a stick "
+                       "history that a steady state has no time for); use 'arctan' or "
+                       "'stribeck-arctan'"]

@@ -59,18 +59,23 @@ def _numeric(x) -> bool:
     return isinstance(x, (np.ndarray, np.floating, float))
 
 
+def _vector(x) -> bool:
+    """Whether x is an in-plane vector (3D: a UFL vector, or numpy rows (n, 2)), not a scalar."""
+    return np.ndim(x) > 1 if _numeric(x) else bool(x.ufl_shape)
+
+
 def _dot(a, b):
     """a.b of in-plane vectors (UFL vectors, or numpy rows (n, 2)); a * b of scalars."""
-    if _numeric(a):
-        return np.sum(a * b, axis=-1) if np.ndim(a) > 1 else a * b
-    return ufl.dot(a, b) if len(a.ufl_shape) else a * b
+    if not _vector(a):
+        return a * b
+    return np.sum(a * b, axis=-1) if _numeric(a) else ufl.dot(a, b)
 
 
 def _norm(a):
     """|a| of an in-plane vector or a scalar."""
-    if _numeric(a):
-        return np.sqrt(_dot(a, a)) if np.ndim(a) > 1 else np.abs(a)
-    return ufl.sqrt(ufl.dot(a, a)) if len(a.ufl_shape) else abs(a)
+    if _vector(a):
+        return (np.sqrt if _numeric(a) else ufl.sqrt)(_dot(a, a))
+    return np.abs(a) if _numeric(a) else abs(a)
 
 
 def _scale(factor, a):
@@ -128,8 +133,7 @@ class FrictionLaw:
 
     def _speed(self, slip):
         """|s|, floored smoothly in 3D as the arctan law's (``contact.SLIP_FLOOR``)."""
-        if (_numeric(slip) and np.ndim(slip) > 1) or (not _numeric(slip)
-                                                     and len(slip.ufl_shape)):
+        if _vector(slip):
             floor = (contact.SLIP_FLOOR * self.nu) ** 2
             sqrt = np.sqrt if _numeric(slip) else ufl.sqrt
             return sqrt(_dot(slip, slip) + floor)
@@ -147,9 +151,9 @@ class FrictionLaw:
         if self.exact:
             return self._project(trial, self.bound(p_n, slip))
         kappa = self.coefficient(self._speed(slip))
-        if _numeric(slip) and np.ndim(slip) == 1 or not _numeric(slip) and not slip.ufl_shape:
-            return contact.arctan_friction(p_n, slip, kappa, self.nu)
-        return contact.arctan_friction_vector(p_n, slip, kappa, self.nu)
+        if _vector(slip):
+            return contact.arctan_friction_vector(p_n, slip, kappa, self.nu)
+        return contact.arctan_friction(p_n, slip, kappa, self.nu)
 
     def trial_traction(self, position, anchor):
         """p* = -k_t (x - a): the stick spring's traction at the position x of a point anchored
