@@ -28,9 +28,10 @@ def test_demos_are_the_short_literate_scripts_and_documented():
 
 #: Demos run under mpirun -n 2 only, as their headers say to run them: their serial paths are
 #: the suite's own (tests/test_wheel_3d.py, tests/test_steady.py, the paper's cases those of
-#: tests/test_default_scene.py and tests/test_dynamics.py), and their serial runs cost 37 s,
-#: 7 s and 21 s of the suite's 15 minutes.
-MPI_ONLY = ("demo_wheel_3d", "demo_steady_rolling", "demo_paper_cases")
+#: tests/test_default_scene.py and tests/test_dynamics.py, the kinds' tests/test_models.py),
+#: and their serial runs cost 37 s, 7 s, 21 s and 9 s of the suite's 15 minutes.
+MPI_ONLY = ("demo_wheel_3d", "demo_steady_rolling", "demo_paper_cases",
+            "demo_linear_vs_nonlinear")
 
 
 @pytest.mark.parametrize("ranks", [1, 2])

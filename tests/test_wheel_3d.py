@@ -31,8 +31,9 @@ def simulation(*overrides: str) -> Simulation:
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize(("kind", "law"), [(kind, "arctan") for kind in MODEL_KINDS]
-                         + [("nonlinear", "coulomb")])
+@pytest.mark.parametrize(("kind", "law"), [(kind, "arctan") for kind in MODEL_KINDS] + [
+    pytest.param("nonlinear", "coulomb", marks=pytest.mark.skipif(
+        MPI.COMM_WORLD.size > 1, reason="serial: the anchors on 2 ranks are test_cli's (2D)"))])
 def test_settled_3d_wheel_carries_its_weight(kind, law):
     """After the settle, the integrated bedding force equals the weight to 1e-3 (the issue's
     tolerance; the settle's own at-rest test uses the same bound, and the creeping patch's
@@ -41,8 +42,8 @@ def test_settled_3d_wheel_carries_its_weight(kind, law):
     has 1e-4 on a finer one). A symmetric wheel gets no lateral force: below 1e-3 W (the
     unstructured mesh is not mirror-symmetric in z; measured 3e-4 W). For every model kind
     (the corotational one turns its frame with the best-fit 3D rotation). Under exact Coulomb
-    (the return mapping onto the disc |p_t| <= kappa p_n, (x, z) anchors at every node, also
-    on 2 ranks) the same, every node of the patch within the disc to round-off (1e-9) and the
+    (the return mapping onto the disc |p_t| <= kappa p_n, (x, z) anchors at every node;
+    serially, for the suite's time) the same, every node of the patch within the disc to round-off (1e-9) and the
     settled patch sticking."""
     width = 0.1
     sim = simulation(*COARSE_3D, *scaled_loads(width), "time.settle_time=0.15",
