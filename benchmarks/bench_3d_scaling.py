@@ -58,8 +58,7 @@ WIDTH = 0.2
 def scene_overrides(size: float, tread: float, steps: int) -> list[str]:
     dt = 2e-3
     return ["mesh.dim=3", f"wheel.width={WIDTH}", f"mesh.size={size}",
-            f"mesh.tread_size={tread}", f"loads.axle_load={3000 * WIDTH}",
-            f"loads.moment={1450 * WIDTH}", f"loads.axle_force={-4700 * WIDTH}",
+            f"mesh.tread_size={tread}",   # the default's loads, per metre of width
             f"time.dt={dt}", f"loads.ramp_time={2 * dt}",
             f"time.settle_time={(steps + 4) * dt}", "output.fields=false", "output.probes=[]"]
 

@@ -169,10 +169,14 @@ def main(argv: list[str] | None = None) -> int:
         if resume is not None and (args.scene or args.out or args.force):
             raise BadInput(f"run --resume {resume}: takes no SCENE, --out or --force (it "
                            "continues that run in place; change keys with --set)")
+        notes: list[str] = []
         try:
-            scene = None if resume is not None else load_scene(args.scene, args.set)
+            scene = None if resume is not None else load_scene(args.scene, args.set,
+                                                              notes=notes)
         except SceneError as err:
             raise BadInput(f"scene error: {err}") from None
+        for note in notes:
+            _say(f"fenics-rolling: note: {note}", sys.stderr)
     except BadInput as err:
         _say(f"fenics-rolling: {err}", sys.stderr)
         return EXIT_BAD_INPUT

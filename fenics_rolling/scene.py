@@ -6,17 +6,21 @@ rolling solver's; the transient run ignores it): one frozen dataclass each
 (`SECTIONS`), one field per key. Any key missing from a user's file takes the value of the
 embedded default scene (``fenics_rolling/scenes/default.toml``). SI units are used everywhere.
 The y axis points up, the wheel rolls in the x direction and its axle is the z axis. With
-``mesh.dim = 2`` the model is plane strain and forces, masses and moments are per metre of
-width; with ``mesh.dim = 3`` the wheel is a tyre of ``wheel.width`` (from z = -w/2 to w/2) and
-they are totals (N, kg, N m).
+``mesh.dim = 2`` the model is plane strain; with ``mesh.dim = 3`` the wheel is a tyre of
+``wheel.width`` (from z = -w/2 to w/2). A scene means the same wheel in both: its loads and the
+axle's mass are per metre of width (``loads.basis = "per-width"``, the default) or totals
+(``"total"``) whatever ``mesh.dim`` is, and `Scene` converts them to what its model applies
+(per metre of width in 2D, totals in 3D: ``Scene.width``). A scene *file* that says
+``mesh.dim = 3`` and gives loads without a basis was written when 3D loads were totals: it is
+read so, with a one-line note (`load_scene`).
 
 Keys and units (2D): ``wheel``: outer_radius, hub_radius, initial_gap, width (m); ``mesh``:
 size, tread_size (m), degree, dim; ``material``: young_modulus (Pa), poisson_ratio,
 density (kg/m^3), retardation_time (s); ``bedding``: modulus (Pa/m), level (m); ``friction``:
 law, coefficient, static_coefficient, stribeck_velocity, regularisation_velocity (m/s),
 stick_stiffness (Pa/m); ``loads``: gravity (m/s^2), axle_load,
-axle_force (N/m), axle_mass (kg/m), moment, braking_moment (N m/m), lateral_force (N),
-axle_force_amplitude (N/m), axle_force_frequency (Hz), ramp_time (s); ``time``: dt, dt_min,
+axle_force (N/m), axle_mass (kg/m), moment, braking_moment (N m/m), lateral_force (N/m),
+axle_force_amplitude (N/m), axle_force_frequency (Hz), ramp_time (s), basis; ``time``: dt, dt_min,
 settle_time, drive_time (s), integrator, rho_inf, settle_damping (1/s or "auto"),
 initial_speed (m/s); ``model``: kind, sides; ``output``: every, probes (m), fields;
 ``solver``: snes_type, linear_solver, max_iterations, force_tolerance, max_retries,
@@ -48,8 +52,10 @@ import dataclasses
 
 import math
 import os
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 from fenics_rolling.physics import friction as friction_laws
 from fenics_rolling.scene_toml import (
@@ -65,6 +71,7 @@ from fenics_rolling.scene_toml import (
     quantity,
     noting_defaults,
     read_sections,
+    read_toml,
     scene_to_dict,
     scene_to_toml,
     validate,
@@ -220,12 +227,24 @@ class Friction(Section):
             object.__setattr__(self, "static_coefficient", self.coefficient)
 
 
+#: What loads can be counted over (``loads.basis``).
+LOAD_BASES = ("per-width", "total")
+#: The keys of ``[loads]`` that are counted over a width (the others are not: gravity, the
+#: frequency, the ramp).
+WIDTH_LOADS = ("axle_load", "axle_mass", "moment", "braking_moment", "axle_force",
+               "lateral_force", "axle_force_amplitude")
+
+
 @dataclass(frozen=True)
 class Loads(Section):
-    """Loads on the wheel: per metre of width in 2D, totals in 3D (units for 2D below; in 3D
-    N, kg and N m).
+    """Loads on the wheel, per metre of width (units below) or totals (N, kg, N m) as ``basis``
+    says, in 2D and 3D alike.
 
     Attributes:
+        basis: ``"per-width"`` (the default) or ``"total"``: what the width-dependent keys
+            (`WIDTH_LOADS`) are counted over. `Scene` converts them to its model's own basis,
+            per width in 2D and totals in 3D (x or / ``wheel.width``), and says which in this
+            key: a built 3D scene has ``basis = "total"``.
         gravity: Gravitational acceleration (m/s^2), >= 0, acting in -y.
         axle_load: Axle load F_G, downward on the hub (N/m), >= 0.
         axle_mass: Extra mass lumped on the axle (kg/m), >= 0.
@@ -234,8 +253,8 @@ class Loads(Section):
             -B (2/pi) arctan(omega R / nu), nu = friction.regularisation_velocity, at the
             rotation rate of the step's unknown end state (implicit; ``braking``).
         axle_force: Horizontal force F_Z on the axle (N/m), any finite value; + is +x.
-        lateral_force: Lateral force on the axle along +z (N), 3D only (must be 0 in 2D); ramped
-            in with the drive loads.
+        lateral_force: Lateral force on the axle along +z (N/m), 3D only (must be 0 in 2D);
+            ramped in with the drive loads.
         axle_force_amplitude: Amplitude A of a harmonic part of F_Z (N/m), any finite value:
             F_Z + A sin(2 pi f (t - t_drive)) in the drive, ramped in with it (a forced
             vibration of known frequency, ``post.vibrations``).
@@ -250,10 +269,12 @@ class Loads(Section):
     moment: float = quantity("N m/m")
     braking_moment: float = quantity("N m/m", ge=0.0)
     axle_force: float = quantity("N/m")
-    lateral_force: float = quantity("N")
+    lateral_force: float = quantity("N/m")
     axle_force_amplitude: float = quantity("N/m")
     axle_force_frequency: float = quantity("Hz", ge=0.0)
     ramp_time: float = quantity("s", ge=0.0)
+    basis: str = choice(LOAD_BASES)
+
 
 
 @dataclass(frozen=True)
@@ -481,6 +502,7 @@ class Scene:
             value = getattr(self, name)
             if not isinstance(value, cls):
                 raise SceneError(f"section '{name}' must be a {cls.__name__}, not {fmt(value)}")
+        self._resolve_basis()
         wheel, mesh, loads = self.wheel, self.mesh, self.loads
         max_size = 0.5 * (wheel.outer_radius - wheel.hub_radius)
         if mesh.size > max_size:
@@ -513,6 +535,17 @@ class Scene:
                      f"between hub_radius {num(wheel.hub_radius)} "
                      f"and outer_radius {num(wheel.outer_radius)})")
 
+    def _resolve_basis(self) -> None:
+        """The loads on the model's own basis: per metre of width in 2D, totals in 3D
+        (``loads.basis`` then says which). The same scene in 2D and 3D is the same wheel."""
+        native = "total" if self.mesh.dim == 3 else "per-width"
+        loads = self.loads
+        if loads.basis != native:
+            factor = self.wheel.width if native == "total" else 1.0 / self.wheel.width
+            object.__setattr__(self, "loads", dataclasses.replace(
+                loads, basis=native, **{key: getattr(loads, key) * factor
+                                        for key in WIDTH_LOADS}))
+
     def _resolve_friction(self) -> None:
         """friction.stick_stiffness = "auto" and solver.contact_quadrature = "auto", and the
         exact laws' need of the nodal rule."""
@@ -532,8 +565,9 @@ class Scene:
 
     @property
     def width(self) -> float:
-        """The width that forces and masses are counted over (m): 1 in 2D, where they are per
-        metre of width, and ``wheel.width`` in 3D, where they are totals."""
+        """The width that the model's forces and masses are counted over (m): 1 in 2D, where
+        they are per metre of width, and ``wheel.width`` in 3D, where they are totals (what
+        a built scene's ``loads`` hold: ``loads.basis``)."""
         return self.wheel.width if self.mesh.dim == 3 else 1.0
 
     @property
@@ -555,7 +589,8 @@ def default_probes(wheel: Wheel, centre: tuple[float, float]) -> tuple[tuple[flo
 
 
 def load_scene(
-    path: str | os.PathLike[str] | None = None, overrides: Sequence[str] = (), data=None
+    path: str | os.PathLike[str] | None = None, overrides: Sequence[str] = (), data=None,
+    notes: list[str] | None = None,
 ) -> Scene:
     """Load and validate a scene.
 
@@ -566,6 +601,12 @@ def load_scene(
             value is parsed as a TOML value; if that fails it is taken as a bare string (so
             ``model.kind=nonlinear`` and ``output.probes=[[0.0,0.0]]`` both work).
         data: instead of a file, the tables ``{section: {key: value}}`` (a run.json's "scene").
+        notes: where to append the notes on how the scene was read (one line each; without
+            it they are issued as `SceneNote` warnings). One is written: a file (or ``data``)
+            that says ``mesh.dim = 3`` and gives width-dependent loads (`WIDTH_LOADS`, in the
+            file or by ``--set``) without ``loads.basis`` dates from when 3D loads were totals,
+            and its loads are read as totals (the keys it does not give keep their per-width
+            defaults, times the width).
 
     Returns:
         The validated scene.
@@ -575,7 +616,39 @@ def load_scene(
         TypeError: If ``overrides`` is a single string rather than a sequence of strings.
     """
     sections, given = read_sections(path, overrides, SECTIONS, data)
+    note = _legacy_totals(path, data, sections, given)
+    if note:
+        if notes is None:
+            warnings.warn(note, SceneNote, stacklevel=2)
+        else:
+            notes.append(note)
     try:
         return Scene(**sections)
     except SceneError as err:
         raise noting_defaults(err, given) from None
+
+
+class SceneNote(UserWarning):
+    """How a scene was read where that is not what a reader of the file might assume."""
+
+
+def _legacy_totals(path, data, sections: dict, given: set[str]) -> str | None:
+    """Read an old 3D scene's loads as the totals they were written as (`load_scene`): updates
+    ``sections["loads"]`` and returns the note, or None where the scene is not one."""
+    if path is None and data is None:
+        return None
+    user = read_toml(Path(path)) if path is not None else data
+    if user.get("mesh", {}).get("dim") != 3 or "loads.basis" in given:
+        return None
+    keys = [key for key in WIDTH_LOADS if f"loads.{key}" in given]
+    if not keys:
+        return None
+    loads, width = sections["loads"], sections["wheel"].width
+    sections["loads"] = dataclasses.replace(loads, basis="total", **{
+        key: getattr(loads, key) * width for key in WIDTH_LOADS if key not in keys})
+    where = f"'{path}'" if path is not None else "the scene given"
+    return (f"{where} says mesh.dim = 3 and gives {', '.join('loads.' + k for k in keys)} "
+            "without loads.basis: read as totals (N, kg, N m), what 3D loads were before "
+            "loads became per metre of width in 2D and 3D alike; add loads.basis = \"total\" "
+            "to keep this meaning without this note, or give them per metre of width with "
+            "loads.basis = \"per-width\"")

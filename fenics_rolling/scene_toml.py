@@ -246,7 +246,7 @@ def _default_data(sections: Mapping[str, type]) -> dict[str, dict[str, Any]]:
     return data
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
+def read_toml(path: Path) -> dict[str, Any]:
     """Read and parse a TOML file, turning every failure into a one-line `SceneError`."""
     try:
         raw = path.read_bytes()
@@ -325,7 +325,7 @@ def read_sections(
     become "none" first (`Section`)."""
     if isinstance(overrides, str):
         raise TypeError("overrides must be a sequence of strings, not a single string")
-    user: dict[str, Any] = dict(data or {}) if path is None else _read_toml(Path(path))
+    user: dict[str, Any] = dict(data or {}) if path is None else read_toml(Path(path))
     _check_structure(user, sections)
     # two layers on the default: the file (or data), then all the --set overrides together
     layers = [{section: dict(table) for section, table in user.items()}, {}]

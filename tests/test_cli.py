@@ -188,10 +188,18 @@ def test_steady_commands_hand_the_scene_to_the_solver(tmp_path, monkeypatch, com
     assert calls.pop()[2] == "there" and not (tmp_path / "results").exists()
 
 
-def test_check_prints_the_resolved_scene():
+def test_check_prints_the_resolved_scene(tmp_path):
     result = cli("check", "--set", "loads.moment=123.5")
     assert result.returncode == 0
     assert "moment = 123.5" in result.stdout
+    # an old 3D file (its loads totals, no loads.basis): read as before, one note on stderr
+    old = tmp_path / "old.toml"
+    old.write_text("[mesh]\ndim = 3\n[loads]\naxle_load = 600.0\n")
+    result = cli("check", str(old))
+    assert result.returncode == 0, result.stderr
+    assert 'basis = "total"' in result.stdout and "axle_load = 600.0" in result.stdout
+    assert result.stderr.count("\n") == 1
+    assert result.stderr.startswith("fenics-rolling: note: ") and "read as totals" in result.stderr
 
 
 def test_run_writes_outputs_and_refuses_to_overwrite(tmp_path):

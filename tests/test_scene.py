@@ -324,3 +324,53 @@ def test_an_error_on_a_default_says_so_and_what_to_set() -> None:
     with pytest.raises(SceneError) as info:
         load_scene(None, ["mesh.tread_size=fast"])
     assert str(info.value) == "mesh.tread_size = 'fast': must be 'auto' or a number"
+
+
+def test_one_scene_is_one_wheel_in_2d_and_3d(tmp_path: Path) -> None:
+    """Loads are per metre of width in 2D and 3D alike (``loads.basis``): a 3D scene's model
+    gets them times the width (its own basis, totals), and a scene of totals gets them divided
+    by the width in 2D. Exact: one multiplication (or division) each."""
+    from fenics_rolling.scene import WIDTH_LOADS
+
+    keys = [f"loads.{key}={value}" for key, value in zip(
+        WIDTH_LOADS, (3000.0, 5.0, 1450.0, 200.0, -4700.0, 0.0, 100.0))]
+    keys += ["loads.axle_force_frequency=10.0", "wheel.width=0.25"]
+    flat = load_scene(None, keys)
+    solid = load_scene(None, keys + ["mesh.dim=3", "loads.lateral_force=40.0"])
+    assert flat.loads.basis == "per-width" and solid.loads.basis == "total"
+    for key in WIDTH_LOADS:
+        expected = 40.0 if key == "lateral_force" else getattr(flat.loads, key)
+        assert getattr(solid.loads, key) == expected * 0.25, key
+    assert solid.loads.gravity == flat.loads.gravity
+    assert solid.loads.axle_force_frequency == 10.0
+    # totals in 2D: divided by the width
+    totals = load_scene(None, ["loads.basis=total", "loads.axle_load=750.0", "wheel.width=0.25"])
+    assert totals.loads.axle_load == 3000.0 and totals.loads.basis == "per-width"
+    # a built scene written out and read back is the same scene (its basis is written)
+    again = load_scene(write(tmp_path, scene_to_toml(solid)))
+    assert again == solid
+    with pytest.raises(SceneError, match=r"loads.basis = 'perwidth': must be one of"):
+        load_scene(None, ["loads.basis=perwidth"])
+
+
+def test_an_old_3d_scene_file_is_read_as_totals_with_a_note(tmp_path: Path) -> None:
+    """A file that says mesh.dim = 3 and gives loads without loads.basis was written when 3D
+    loads were totals: they stay totals (the keys it does not give keep the per-width default
+    times the width), and a one-line note says so; not a silent change of its physics."""
+    path = write(tmp_path, "[mesh]\ndim = 3\n[wheel]\nwidth = 0.2\n[loads]\naxle_load = 600.0\n")
+    notes: list[str] = []
+    scene = load_scene(path, ["loads.moment=290.0"], notes=notes)
+    assert scene.loads.axle_load == 600.0 and scene.loads.moment == 290.0
+    assert scene.loads.axle_force == -4700.0 * 0.2
+    assert len(notes) == 1 and "\n" not in notes[0]
+    assert "loads.axle_load, loads.moment without loads.basis: read as totals" in notes[0]
+    with pytest.warns(UserWarning, match="read as totals"):
+        load_scene(path)
+    # saying the basis, or a 2D file made 3D by --set (its loads per width, as in 2D): no note
+    for text, overrides, load in (
+            ("[mesh]\ndim = 3\n[loads]\nbasis = \"total\"\naxle_load = 600.0\n", [], 600.0),
+            ("[loads]\naxle_load = 3000.0\n", ["mesh.dim=3"], 3000.0 * 0.2)):
+        notes = []
+        assert load_scene(write(tmp_path, text), overrides, notes=notes).loads.axle_load \
+            == pytest.approx(load, rel=1e-15)
+        assert notes == []

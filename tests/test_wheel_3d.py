@@ -1,7 +1,7 @@
 """The 3D wheel (``mesh.dim = 3``): static equilibrium, the plane-strain limit, lateral friction.
 
-The 3D scenes are the default wheel as a tyre of width w with the 2D scene's loads times w
-(3D loads are totals), on a coarse mesh (element size 0.06 m, 0.03 m at the tread; 5-7k P2
+The 3D scenes are the default wheel as a tyre of width w with the 2D scene's loads (per metre
+of width in 2D and 3D alike: ``loads.basis``), on a coarse mesh (element size 0.06 m, 0.03 m at the tread; 5-7k P2
 dofs), so that each test takes seconds.
 """
 
@@ -21,8 +21,9 @@ COARSE_3D = ["mesh.dim=3", "mesh.size=0.06", "mesh.tread_size=0.03", "output.pro
 
 
 def scaled_loads(width: float, moment: float = 1450.0, axle_force: float = -4700.0):
-    """The 2D scene's per-width loads as the totals of a tyre of ``width``."""
-    return [f"wheel.width={width}", f"loads.axle_load={3000.0 * width}",
+    """A tyre of ``width`` with the 2D scene's loads given as its totals (``loads.basis =
+    "total"``): the model's own basis in 3D, what the tests below check forces against."""
+    return [f"wheel.width={width}", "loads.basis=total", f"loads.axle_load={3000.0 * width}",
             f"loads.moment={moment * width}", f"loads.axle_force={axle_force * width}"]
 
 
@@ -73,8 +74,10 @@ def test_settled_3d_wheel_carries_its_weight(kind, law):
 @pytest.mark.mpi
 @pytest.mark.parametrize("solver", ["auto", "newtonls"])
 def test_plane_strain_slice_reproduces_the_2d_model(solver):
-    """A 3D slice with u_z = 0 on both sides (``model.sides = "plane-strain"``) is the 2D
-    plane-strain model: settle, then a moment that rolls the wheel (sticking patch). The
+    """One scene in 2D and 3D is one wheel: the scene with ``mesh.dim = 3`` and u_z = 0 on
+    both sides (``model.sides = "plane-strain"``), its loads per metre of width as the 2D
+    run's, reproduces the 2D plane-strain run's rigid-body motion and its forces per width:
+    settle, then a moment that rolls the wheel (sticking patch). The
     constraint enters the condensed solver (this mesh's "auto") and PETSc's Newton differently
     (zeroed rows of the bulk factor and contact block; Dirichlet rows of the Jacobian): both.
 
@@ -88,10 +91,12 @@ def test_plane_strain_slice_reproduces_the_2d_model(solver):
     common = ["time.settle_time=0.1", "time.drive_time=0.1", "loads.ramp_time=0.04",
               "loads.axle_force=0.0", "mesh.size=0.06", "mesh.tread_size=0.03",
               "output.probes=[]", "output.fields=false"]
-    flat = simulation(*common, "loads.moment=300.0")
+    # one scene, per metre of width: only the dimension (and the sides) differ
+    common += ["loads.moment=300.0", f"wheel.width={width}"]
+    flat = simulation(*common)
     slab = simulation(*common, "mesh.dim=3", "model.sides=plane-strain",
-                      *scaled_loads(width, moment=300.0, axle_force=0.0),
                       f"solver.snes_type={solver}")
+    assert slab.scene.loads.moment == pytest.approx(300.0 * width, rel=1e-15)
     for sim in (flat, slab):
         sim.run()
     a, b = flat.rows, slab.rows
