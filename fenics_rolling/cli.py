@@ -6,12 +6,14 @@
     fenics-rolling steady [SCENE.toml] [--out DIR] [--set steady.moment=...] [--force]
     fenics-rolling stability [SCENE.toml] [--out DIR] [--set steady.modes=...] [--force]
     fenics-rolling check SCENE.toml [--set ...]
+    fenics-rolling advise [SCENE.toml] --target QUANTITY=TOLERANCE [...] [--out DIR]
     fenics-rolling compare DIR [DIR ...] --out FOLDER [--force]
     fenics-rolling plot DIR [--exaggeration F] [--no-pictures]
 
 ``steady`` solves for the steady rolling state of the scene's ``[steady]`` section and
 ``stability`` for its eigenpairs (``fenics_rolling.steady.commands``); both take ``--quiet`` and
-PETSc options as ``run`` does.
+PETSc options as ``run`` does. ``advise`` recommends the cheapest model that meets accuracy
+targets on the scene (``fenics_rolling.advise``, its own exit statuses).
 
 Exit status: 0 completed, 2 bad input (one line on stderr, no traceback), 3 diverged,
 130 interrupted (Ctrl-C / SIGTERM). Works under ``mpirun -n N``; only rank 0 prints.
@@ -156,6 +158,10 @@ def _plot(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["advise"]:           # its own command line; it runs scenes as processes
+        from fenics_rolling import advise
+
+        return advise.main(argv[1:])
     ours, petsc_args = _split_petsc(argv)
     try:
         args = _parser().parse_args(ours)

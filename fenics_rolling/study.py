@@ -114,15 +114,17 @@ def case_overrides(overrides: Sequence[str]) -> list[str]:
 
 
 def run_case(overrides: list[str], folder: str | os.PathLike, *, ranks: int = 1,
-             timeout: float | None = None, petsc_options: list[str] = ()) -> Case:
-    """Run the default scene with ``overrides`` into ``folder`` (overwritten) and read it back.
+             timeout: float | None = None, petsc_options: list[str] = (),
+             scene: str | os.PathLike | None = None) -> Case:
+    """Run the default scene (or the file ``scene``) with ``overrides`` into ``folder``
+    (overwritten) and read it back.
 
     Output fields and progress lines are off; ``petsc_options`` (e.g. ``["-rolling_bulk_factor",
     "mumps"]``) go on the command line.
     """
     folder = pathlib.Path(folder)
-    cmd = [sys.executable, "-m", "fenics_rolling", "run", "--out", str(folder), "--force",
-           "--quiet"]
+    cmd = [sys.executable, "-m", "fenics_rolling", "run", *([str(scene)] if scene else []),
+           "--out", str(folder), "--force", "--quiet"]
     for item in case_overrides(overrides):
         cmd += ["--set", item]
     cmd += list(petsc_options)
@@ -161,9 +163,10 @@ def read_case(overrides: Sequence[str], folder: str | os.PathLike, code: int = 0
 
 def run_all(cases: Mapping[str, Sequence[str]], root: str | os.PathLike, *, ranks: int = 1,
             timeout: float | None = None, jobs: int = 1, drop: Sequence[str] = (),
-            width: int = 44) -> dict[str, Case]:
+            width: int = 44, scene: str | os.PathLike | None = None) -> dict[str, Case]:
     """Run every case ``{name: overrides}`` into ``root/name``, ``jobs`` at a time; returns
-    ``{name: Case}`` in the order given.
+    ``{name: Case}`` in the order given; ``scene``: the scene file they override (the
+    default scene without it).
 
     Cases start in the order given (put the most expensive first when ``jobs > 1``). A line
     is printed as each case ends: its count, name (padded to ``width``), status, run.json's
@@ -175,7 +178,8 @@ def run_all(cases: Mapping[str, Sequence[str]], root: str | os.PathLike, *, rank
     start, done = time.perf_counter(), {}
 
     def one(name: str) -> tuple[str, Case]:
-        case = run_case(list(cases[name]), root / name, ranks=ranks, timeout=timeout)
+        case = run_case(list(cases[name]), root / name, ranks=ranks, timeout=timeout,
+                        scene=scene)
         for file in drop:
             (case.folder / file).unlink(missing_ok=True)
         return name, case

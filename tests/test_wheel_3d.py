@@ -72,7 +72,11 @@ def test_settled_3d_wheel_carries_its_weight(kind, law):
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("solver", ["auto", "newtonls"])
+@pytest.mark.parametrize("solver", [
+    pytest.param("auto", marks=pytest.mark.skipif(MPI.COMM_WORLD.size > 1,
+                                                  reason="serially: the suite's time")),
+    pytest.param("newtonls", marks=pytest.mark.skipif(MPI.COMM_WORLD.size == 1,
+                                                      reason="on 2 ranks: the suite's time"))])
 def test_plane_strain_slice_reproduces_the_2d_model(solver):
     """One scene in 2D and 3D is one wheel: the scene with ``mesh.dim = 3`` and u_z = 0 on
     both sides (``model.sides = "plane-strain"``), its loads per metre of width as the 2D

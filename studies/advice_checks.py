@@ -1,0 +1,127 @@
+"""Checks of the model advisor: does the advised configuration meet its targets on the full run?
+
+For each scene of ``SCENES`` (the default driven wheel; a stiff wheel rolling for two
+revolutions, ``demos/scenes/stiff_rolling.toml``; a tyre with a lateral force,
+``demos/scenes/lateral_3d.toml``) with its targets, it runs ``fenics-rolling advise``, then the
+full scene twice, serially, one run at a time: in the advised configuration (``advised.toml``)
+and in a much finer one (the calibration ladder's finest level, h and dt halved from the scene's
+own in 2D; in 3D, where that is out of reach, h and dt times ``FINE_3D``). It measures the targets'
+quantities on both (``advise.measure``: the same time means over the drive's last quarter) and
+reports, per quantity, the advice's predicted error, the measured difference to the fine run and
+the fine run's own estimated error, the two runs' wall times, and the advice's own.
+
+    .venv/bin/python studies/advice_checks.py [--out results/advice_checks] [--only NAME]
+        [--force]
+
+Writes ``checks.json`` and ``checks.md`` (the README's table) in ``--out``, and the folders of
+the advice and the runs. Hours of CPU for all three; ``--only`` one scene.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import pathlib
+import subprocess
+import sys
+
+from fenics_rolling import advise, study
+from fenics_rolling.scene import load_scene
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+#: The fine run's factor in 3D (h and dt x 0.7: 3 times the dofs of the scene's own mesh).
+FINE_3D = 0.7
+#: name: (scene file or None, targets)
+SCENES = {
+    "default": (None, ["friction_ratio=1%", "slip_velocity=10%"]),
+    "stiff_rolling": (ROOT / "demos/scenes/stiff_rolling.toml",
+                      ["z1=2%", "friction_ratio=2%"]),
+    "lateral_3d": (ROOT / "demos/scenes/lateral_3d.toml",
+                   ["speed=5%", "friction_ratio=5%"]),
+}
+
+
+def check(name: str, out: pathlib.Path) -> dict:
+    scene_file, targets = SCENES[name]
+    folder = out / name
+    cmd = [sys.executable, "-m", "fenics_rolling", "advise",
+           *([str(scene_file)] if scene_file else []), "--out", str(folder / "advice"),
+           "--force"]
+    for target in targets:
+        cmd += ["--target", target]
+    print(" ".join(cmd), flush=True)
+    result = subprocess.run(cmd, env=study.ENV, text=True, capture_output=True)
+    print(result.stdout[-6000:], result.stderr[-2000:], flush=True)
+    advice = json.loads((folder / "advice" / "advice.json").read_text())
+    scene = load_scene(scene_file)
+    plan = advise.Plan(scene, advice["calibration"]["time"])
+    chosen = next(c for c in advice["candidates"] if c["name"] == advice["advised"])
+    finest = advise.Config(plan.dim, "nonlinear", scene.mesh.degree,
+                           FINE_3D if plan.dim == 3 else min(plan.factors))
+    width = scene.wheel.width
+    runs = {}
+    for role, overrides in (("advised", chosen_overrides(plan, chosen)),
+                            ("fine", plan.overrides(finest, calibration=False))):
+        case = study.run_case(overrides, folder / role, scene=scene_file)
+        print(f"  {name} {role}: {case.status}, {case.timing('total'):.1f} s", flush=True)
+        dim = int(case.summary.get("scene", {}).get("mesh", {}).get("dim", 2))
+        runs[role] = dict(status=case.status, wall_time=case.timing("total"),
+                          values=advise.measure(case, width if dim == 3 else 1.0),
+                          overrides=overrides)
+    rows = []
+    for text in targets:
+        target = advise.Target.parse(text)
+        q = target.quantity
+        fine, got = runs["fine"]["values"][q], runs["advised"]["values"][q]
+        fine_config = next((c for c in advice["candidates"] if c["name"] == finest.name), None)
+        rows.append(dict(target=str(target), allowed=target.allowed(fine),
+                         predicted=chosen["errors"][q], measured=abs(got - fine),
+                         fine_estimated=fine_config["errors"][q] if fine_config else math.nan,
+                         advised_value=got, fine_value=fine))
+    return dict(scene=str(scene_file or "<embedded default>"), advised=advice["advised"],
+                met=advice["met"], advice_wall_time=advice["advice_wall_time"],
+                predicted_wall_time=chosen["predicted_wall_time"], runs=runs, rows=rows,
+                fine=finest.name)
+
+
+def chosen_overrides(plan: advise.Plan, chosen: dict) -> list[str]:
+    return plan.overrides(advise.Config(**chosen["config"]), calibration=False)
+
+
+def table(results: dict) -> str:
+    lines = ["| scene | advised | target | predicted error | measured vs fine | fine's own "
+             "estimate | advised run | fine run | advice |", "|---|---|---|---|---|---|---|---|---|"]
+    for name, r in results.items():
+        for i, row in enumerate(r["rows"]):
+            lead = (f"| {name} | {r['advised']} |" if i == 0 else "| | |")
+            tail = (f" {r['runs']['advised']['wall_time']:.0f} s | "
+                    f"{r['runs']['fine']['wall_time']:.0f} s ({r['fine']}) | "
+                    f"{r['advice_wall_time']:.0f} s |" if i == 0 else " | | |")
+            lines.append(f"{lead} {row['target']} (±{row['allowed']:.3g}) | "
+                         f"{row['predicted']:.3g} | {row['measured']:.3g} | "
+                         f"{row['fine_estimated']:.3g} |{tail}")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="results/advice_checks")
+    parser.add_argument("--only", choices=list(SCENES))
+    parser.add_argument("--force", action="store_true")
+    args = parser.parse_args(argv)
+    out = study.prepare_out("advice_checks", args.out, args.force,
+                            owned=tuple(SCENES) if args.only is None else (args.only,))
+    path = out / "checks.json"
+    results = json.loads(path.read_text()) if path.exists() else {}
+    for name in ([args.only] if args.only else SCENES):
+        results[name] = check(name, out)
+        path.write_text(json.dumps(study.finite(results), indent=1) + "\n")
+        (out / "checks.md").write_text(table({n: results[n] for n in SCENES if n in results}))
+    print(table(results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,224 @@
+"""The model advisor (``fenics-rolling advise``): its targets, Richardson's estimate, its rules,
+and its advice on a real calibration of a small stiff rolling wheel."""
+
+from __future__ import annotations
+
+import json
+import pathlib
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from fenics_rolling import advise, run_folder, study
+from fenics_rolling.scene import load_scene
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+serial = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own processes")
+
+
+# -- targets -----------------------------------------------------------------------------------
+def test_targets_relative_and_absolute():
+    t = advise.Target.parse("friction_ratio=1%")
+    assert (t.quantity, t.tolerance, t.relative) == ("friction_ratio", 0.01, True)
+    assert t.allowed(-0.5) == pytest.approx(0.005)
+    t = advise.Target.parse("slip_velocity=2e-3")
+    assert (t.tolerance, t.relative, t.allowed(10.0)) == (2e-3, False, 2e-3)
+
+
+@pytest.mark.parametrize(("args", "message"), [
+    (["--target", "mu=1%"], "the quantity must be one of slip_velocity, tangential_force"),
+    (["--target", "z1=-1%"], "the tolerance must be a number > 0"),
+    (["--target", "z1=0"], "the tolerance must be a number > 0"),
+    (["--target", "z1=abc"], "the tolerance must be a number > 0"),
+    (["--target", "z1"], "as quantity=tolerance"),
+    ([], "give at least one --target"),
+    (["--target", "z1=1%", "--target", "z1=2%"], "each quantity once"),
+    (["--target", "z1=1%", "--set", "mesh.degree=3"], "scene error: mesh.degree = 3"),
+    (["--target", "z1=1%", "--calibration-time", "5"], "--calibration-time 5: must be > 0"),
+    (["--target", "z1=1%", "--fix", "colour"], "invalid choice: 'colour'"),
+])
+def test_bad_input_is_one_line_and_exit_2(args, message, capsys, tmp_path):
+    assert advise.main([*args, "--out", str(tmp_path / "a")]) == advise.BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("fenics-rolling advise: ")
+    assert message in err
+    assert not (tmp_path / "a").exists()
+
+
+@serial
+def test_bad_target_from_the_command_line():
+    """The same through the console command: exit status 2, one line, no traceback."""
+    result = subprocess.run([sys.executable, "-m", "fenics_rolling", "advise", "--target",
+                             "speed=0%"], capture_output=True, text=True, env=study.ENV)
+    assert result.returncode == 2
+    assert result.stderr.count("\n") == 1 and "Traceback" not in result.stderr
+
+
+# -- Richardson's estimate ---------------------------------------------------------------------
+@pytest.mark.parametrize("h", [(2.0, 1.0, 0.5), (1.5, 1.0, 0.5)])
+@pytest.mark.parametrize("p", [0.7, 1.5])
+def test_richardson_recovers_the_limit_and_order(h, p):
+    """Q_k = Q* + C h_k^p: the limit and the order come back to round-off, on the ladder's
+    ratios and on a capped coarse level (unequal ratios)."""
+    q = [3.0 - 0.2 * x**p for x in h]
+    star, order, u, observed = advise.extrapolate(h, q)
+    assert observed and order == pytest.approx(p, rel=1e-9)
+    assert star == pytest.approx(3.0, rel=1e-12)
+    assert u == pytest.approx(0.2 * 0.5**p, rel=1e-9)
+
+
+def test_richardson_without_an_observable_order_assumes_one():
+    """Differences that grow (not yet asymptotic), or two levels: p = ORDER_ASSUMED and Q*
+    from the finest two; an order above the bound is held to it (a smaller, safer step)."""
+    star, order, u, observed = advise.extrapolate((2.0, 1.0, 0.5), (1.0, 1.1, 1.3))
+    assert not observed and order == advise.ORDER_ASSUMED
+    assert star == pytest.approx(1.5) and u == pytest.approx(0.2)
+    star, order, u, observed = advise.extrapolate((1.0, 0.5), (1.0, 1.1))
+    assert (star, order, observed) == (pytest.approx(1.2), advise.ORDER_ASSUMED, False)
+    _, order, _, _ = advise.extrapolate((2.0, 1.0, 0.5), (1.0 - 0.2 * 2**4, 0.8, 1.0 - 0.2 / 16))
+    assert order == advise.ORDER_MAX
+
+
+# -- the rules, on made-up runs ----------------------------------------------------------------
+def fake_case(values: dict, rate: float, tmp: pathlib.Path, warnings=()) -> study.Case:
+    """A completed run whose drive (0.1 s) holds the quantities ``values`` constant (z1 rising
+    linearly by values["z1"]) and that took ``rate`` s per simulated second."""
+    t = np.concatenate([np.linspace(0.0, 0.2, 11), 0.2 + np.linspace(0.01, 0.1, 10)])
+    phase = np.array(["settle"] * 11 + ["drive"] * 10)
+    drive = phase == "drive"
+    series = {"t": t, "phase": phase, "alpha": np.where(drive, t - 0.2, 0.0),
+              "omega": np.ones_like(t), "v1": np.full_like(t, values["speed"]),
+              "z1": np.where(drive, values["z1"] * (t - 0.2) / 0.1, 0.0) + values["z1"] / 10}
+    for q in ("slip_velocity", "tangential_force", "normal_force", "friction_ratio"):
+        series[q] = np.full_like(t, values[q])
+    meta = {"status": "completed", "warnings": list(warnings), "validity_angle": None,
+            "timings": {"total": rate * 0.3, "mesh": 0.0, "jit_and_setup": 0.0}}
+    return study.Case([], tmp, "completed", 0, rate * 0.3,
+                      run_folder.Run(tmp, meta, series, {}, {}))
+
+
+def made_up(plan: advise.Plan, tmp: pathlib.Path, width: float = 1.0) -> dict:
+    """Made-up calibration runs of a plan: each level's error halving (order 1), the
+    linearised kinds off by 0.3 % (corotational) and 20 % (linear), cost 4x per level."""
+    cases = {}
+    for name, c in plan.cases().items():
+        error = 0.01 * c.factor * (1.0 if c.degree == plan.scene.mesh.degree else 3.0)
+        shift = {"nonlinear": 0.0, "linear-corotational": 0.003, "linear": 0.2}[c.kind]
+        value = 1.0 + error + shift
+        values = {q: value for q in advise.QUANTITIES}
+        for q in advise.FORCES:
+            values[q] = value * (width if c.dim == 3 else 1.0)
+        cost = 10.0 / c.factor**2 * (0.9 if c.kind != "nonlinear" else 1.0) * (
+            5.0 if c.dim == 3 else 1.0)
+        cases[name] = fake_case(values, cost, tmp)
+    return cases
+
+
+def test_a_scene_with_a_lateral_force_is_never_advised_2d(tmp_path):
+    """2D cannot carry a lateral axle force: the plan calibrates 3D only, and the 2D
+    candidate is rejected with that reason, whatever the targets."""
+    scene = load_scene(ROOT / "demos/scenes/lateral_3d.toml")
+    plan = advise.Plan(scene, 0.1)
+    assert {c.dim for c in plan.cases().values()} == {3}
+    cases = made_up(plan, tmp_path, scene.wheel.width)
+    for text in ("speed=50%", "speed=0.1%", "friction_ratio=2%"):
+        advice = advise.analyse(plan, cases, [advise.Target.parse(text)])
+        chosen = next(c for c in advice["candidates"] if c["name"] == advice["advised"])
+        assert chosen["config"]["dim"] == 3, text
+        flat = [c for c in advice["candidates"] if c["config"]["dim"] == 2]
+        assert flat and all("lateral axle force" in c["reasons"][0] for c in flat)
+
+
+def test_the_advice_on_made_up_runs_follows_its_rules(tmp_path):
+    """Made-up runs with known errors (1 % h on the ladder): the corotational kind (0.3 % off)
+    is taken for a 3 % target on the coarse level, where its estimate is 2 % + 0.3 % + u* =
+    2.8 % and it costs 0.9 of the nonlinear kind; not for 0.1 %, which nothing meets (the most
+    accurate is advised); Q* = 1 exactly (order 1 recovered)."""
+    plan = advise.Plan(load_scene(None, ["time.drive_time=0.1"]), 0.1)
+    cases = made_up(plan, tmp_path)
+    advice = advise.analyse(plan, cases, [advise.Target.parse("friction_ratio=3%")])
+    assert advice["reference"]["friction_ratio"]["value"] == pytest.approx(1.0, rel=1e-9)
+    assert advice["advised"] == "2d-linear-corotational-p2-x2"
+    tight = advise.analyse(plan, cases, [advise.Target.parse("friction_ratio=0.1%")])
+    kinds = {c["config"]["kind"] for c in tight["candidates"] if c["meets"]}
+    assert "linear-corotational" not in kinds and not tight["met"]
+    assert tight["advised"] == "2d-nonlinear-p2-x0.5"     # the most accurate
+
+
+# -- a real calibration ------------------------------------------------------------------------
+#: A small stiff wheel rolling (demos/scenes/stiff_rolling.toml on the coarsest mesh the wheel
+#: allows, dt = 4 ms, a short settle): its strains are ~1e-3, where the corotational kind is
+#: within 0.1 % of the nonlinear one on F_N and the speed.
+SMALL = ["mesh.size=0.06", "time.dt=4e-3", "time.settle_time=0.08", "loads.ramp_time=0.04",
+         "time.drive_time=1.0"]
+
+
+@pytest.fixture(scope="module")
+def calibrated(tmp_path_factory):
+    """One calibration (5 runs, ~15 s) and a fine run of the calibration scene (h and dt a
+    quarter of the scene's) to measure the true errors against; advised twice (--reuse)."""
+    out = tmp_path_factory.mktemp("advice")
+    scene = ROOT / "demos/scenes/stiff_rolling.toml"
+    common = [str(scene), "--out", str(out), "--calibration-time", "0.08", "--fix", "degree",
+              *[a for o in SMALL for a in ("--set", o)]]
+    runs = {}
+    for name, targets in (("loose", ["speed=2%", "normal_force=2%"]),
+                          ("tight", ["speed=0.1%", "normal_force=0.1%"])):
+        code = advise.main([*common, *(a for t in targets for a in ("--target", t)),
+                            *(["--reuse"] if runs else [])])
+        runs[name] = (code, json.loads((out / "advice.json").read_text()),
+                      (out / "advised.toml").read_text())
+    plan = advise.Plan(load_scene(scene, SMALL), 0.08)
+    fine = advise.Config(2, "nonlinear", 2, 0.25)
+    case = study.run_case([*SMALL, *plan.overrides(fine)], out / "fine", scene=scene)
+    assert case.completed, case.last_error
+    return runs, advise.measure(case, 1.0)
+
+
+@serial
+def test_the_corotational_kind_is_advised_for_2_percent_not_for_0_1(calibrated):
+    """On the stiff wheel the corotational kind, the cheapest per step by construction, meets
+    2 % on the speed and F_N and is advised (its cost within the timing noise of the
+    nonlinear kind's or below); at 0.1 % no configuration that the calibration can vouch for
+    meets F_N (the mesh error dominates), and the advice is the most accurate nonlinear one,
+    with exit status 1. advised.toml is a scene that loads."""
+    runs, _ = calibrated
+    code, loose, toml = runs["loose"]
+    assert code == advise.ADVISED and loose["met"]
+    assert loose["advised"].startswith("2d-linear-corotational-p2"), loose["advised"]
+    scene = load_scene(None, data=__import__("tomllib").loads(toml))
+    assert scene.model.kind == "linear-corotational" and scene.mesh.degree == 2
+    assert scene.time.drive_time == 1.0            # the full drive, not the calibration's
+    code, tight, _ = runs["tight"]
+    assert code == advise.NOT_MET and not tight["met"]
+    assert tight["advised"].startswith("2d-nonlinear")
+    assert not any(c["meets"] for c in tight["candidates"]
+                   if c["config"]["kind"] == "linear-corotational")
+    # the linear kind: the wheel turns five radians, past its validity angle
+    linear = [c for c in loose["candidates"] if c["config"]["kind"] == "linear"]
+    assert linear and all("validity angle" in c["reasons"][0] for c in linear)
+
+
+@serial
+def test_the_error_estimates_bound_the_true_errors(calibrated):
+    """Every run of the calibration: its estimated error |Q - Q*| + u* is at least its
+    difference to the fine run (h and dt / 4), on every quantity but the slip, whose mesh
+    error on this coarse tread does not converge monotonically (the advice says so: its order
+    is not observed). The fine run's own error is of the order of u*/4."""
+    runs, fine = calibrated
+    advice = runs["loose"][1]
+    checked = 0
+    for name, run in advice["calibration"]["cases"].items():
+        if run["config"]["kind"] == "linear":
+            continue
+        estimate = next(c for c in advice["candidates"] if c["name"] == name)["errors"]
+        for q in advise.QUANTITIES:
+            if q == "slip_velocity":
+                continue
+            true = abs(run["values"][q] - fine[q])
+            assert estimate[q] >= true, (name, q, estimate[q], true)
+            checked += 1
+    assert checked >= 15
