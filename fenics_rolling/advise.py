@@ -7,8 +7,8 @@
 A target is a quantity of the drive (``QUANTITIES``) and a tolerance, relative with a ``%``
 (``friction_ratio=1%``) or absolute in the quantity's SI unit (``slip_velocity=1e-3``, m/s).
 Each quantity is a number of a run's drive: the time mean over its last quarter (the paper's
-F_T, F_N, μ̄ = F_T/F_N, s̄ and the speed; forces per metre of width, like the scene's loads),
-or the axle's travel z̄₁(end) - z̄₁(start of the drive).
+F_T, F_N, μ̄ = F_T/F_N, s̄ and the speed; in 3D the lateral force and slip; forces per metre
+of width, like the scene's loads), or the axle's travel z̄₁(end) - z̄₁(start of the drive).
 
 **Calibration.** The advisor runs the scene itself, shortened to a calibration drive
 (``--calibration-time``, default min(drive, 0.2 s)) after its full settle, as separate
@@ -87,9 +87,13 @@ QUANTITIES = {
     "friction_ratio": ("-", "friction_ratio"),
     "speed": ("m/s", "v1"),
     "z1": ("m", None),
+    "lateral_force": ("N/m", "lateral_force"),
+    "lateral_slip": ("m/s", "lateral_slip"),
 }
 #: Forces are reported per metre of width (3D runs write totals: divided by the width).
-FORCES = ("tangential_force", "normal_force")
+FORCES = ("tangential_force", "normal_force", "lateral_force")
+#: The quantities that only a 3D run has (a scene with a lateral force).
+LATERAL = ("lateral_force", "lateral_slip")
 #: The quantities are time means over this last fraction of the drive.
 WINDOW = 0.25
 #: Mesh and step factors of the calibration ladder, coarse to fine (the scene's is 1).
@@ -163,6 +167,9 @@ def measure(case: study.Case, width: float) -> dict[str, float]:
         if column is None:
             z1 = case.drive("z1")[1]
             values[name] = float(z1[-1] - z1[0])
+            continue
+        if column not in case.series:            # a 2D run's lateral quantities
+            values[name] = math.nan
             continue
         value = time_mean(tau, case.drive(column)[1], (1.0 - WINDOW) * end, end)
         values[name] = value / width if name in FORCES else value
@@ -287,6 +294,8 @@ class Plan:
 
 
 # -- the advice --------------------------------------------------------------------------------
+#: How the linear kind's validity warning begins (``models.validity``).
+VALIDITY_WARNING = "model.kind = 'linear':"
 #: What ``--fix`` can hold at the scene's own value.
 FIXABLE = ("dim", "kind", "degree", "level")
 
@@ -401,12 +410,18 @@ def analyse(plan: Plan, cases: dict[str, study.Case], targets: Sequence[Target],
             raise RuntimeError("no calibration run of a candidate completed")
         chosen, met = min(pool, key=worst), False
     finest = max((r["predicted_wall_time"] for r in base.values()), default=math.nan)
+    notes = [f"{t}: the quantity's value {reference[t.quantity]['value']:.3g} is not resolved "
+             f"by the calibration (its uncertainty {reference[t.quantity]['uncertainty']:.3g} "
+             "is as large); give an absolute tolerance"
+             for t in targets if t.relative and not abs(reference[t.quantity]["value"])
+             > reference[t.quantity]["uncertainty"]]
     return dict(targets=[dict(quantity=t.quantity, tolerance=t.tolerance, relative=t.relative,
                               text=str(t)) for t in targets],
                 calibration=dict(time=plan.calibration_time, cases=runs,
                                  wall_time=sum(r["calibration_wall_time"] for r in runs.values()
                                                if math.isfinite(r["calibration_wall_time"]))),
                 reference=reference, candidates=candidates, advised=chosen["name"], met=met,
+                notes=notes,
                 full_rotation=rotation, own_level_wall_time=own["predicted_wall_time"],
                 finest_wall_time=finest)
 
@@ -438,7 +453,7 @@ def _rules(plan: Plan, config: Config, run: dict) -> list[str]:
     if run["status"] != "completed":
         reasons.append(f"its calibration run {run['status']}: {run['error']}")
     for warning in run["warnings"]:
-        if "validity" not in warning and "linear" not in warning:
+        if not warning.startswith(VALIDITY_WARNING):     # the linear kind's: _validity
             reasons.append(f"warned: {warning}")
     f = sc.loads.axle_force_frequency
     if sc.loads.axle_force_amplitude != 0.0 and f > 0.0:
@@ -455,7 +470,7 @@ def _validity(run: dict, rotation: float) -> list[str]:
     if angle is not None and math.isfinite(rotation) and rotation > angle:
         return [f"the full drive turns the wheel by {rotation:.3g} rad, past the linear kind's "
                 f"validity angle {angle:.3g} rad (models.validity)"]
-    return [warning for warning in run["warnings"] if "validity" in warning]
+    return [f"warned: {w}" for w in run["warnings"] if w.startswith(VALIDITY_WARNING)]
 
 
 def _dimension(plan: Plan, runs: dict, candidates: list, nonlinear: dict, d0: int) -> None:
@@ -575,6 +590,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                               f"({drive:g} s)" if args.calibration_time is not None else
                               "time.drive_time = 0: the advice needs a drive to measure")
         plan = Plan(scene, ct)
+        for t in targets:
+            if t.quantity in LATERAL and not plan.lateral:
+                raise AdviceError(f"--target {t}: {t.quantity} is the lateral motion's, and "
+                                  "the scene has no lateral force (loads.lateral_force = 0)")
         configs = plan.cases()
         scenes = {}
         for name, config in configs.items():
@@ -658,6 +677,8 @@ def _table(advice: dict, targets: Sequence[Target]) -> None:
          f"{wall / advice['finest_wall_time']:.2g} of the finest calibration level's "
          f"{advice['finest_wall_time']:.3g} s; the scene's own configuration "
          f"{advice['own_level_wall_time']:.3g} s")
+    for note in advice["notes"]:
+        _say(f"note: {note}")
     _say(f"the advice took {advice['advice_wall_time']:.0f} s of wall time (calibration runs "
          f"{advice['calibration']['wall_time']:.0f} s in all): "
          f"{advice['advice_wall_time'] / wall:.1f} times the advised run")

@@ -22,6 +22,7 @@ Exit status: 0 completed, 2 bad input (one line on stderr, no traceback), 3 dive
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import math
 import os
 import signal
@@ -214,6 +215,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def entry_point() -> None:
-    """Console script ``fenics-rolling``."""
+    """Console script ``fenics-rolling``. SIGUSR1 prints every thread's Python stack to stderr
+    (a run that seems stuck can be asked where it is: ``kill -USR1 PID``)."""
     signal.signal(signal.SIGPIPE, signal.SIG_DFL)
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     sys.exit(main())

@@ -33,57 +33,69 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 #: The fine run's factor in 3D (h and dt x 0.7: 3 times the dofs of the scene's own mesh).
 FINE_3D = 0.7
-#: name: (scene file or None, targets)
+#: name: (scene file or None, targets, the advice's variants: extra arguments of each)
 SCENES = {
-    "default": (None, ["friction_ratio=1%", "slip_velocity=10%"]),
+    "default": (None, ["friction_ratio=1%", "slip_velocity=10%"], [[]]),
     "stiff_rolling": (ROOT / "demos/scenes/stiff_rolling.toml",
-                      ["z1=2%", "friction_ratio=2%"]),
+                      ["z1=2%", "friction_ratio=2%"], [[], ["--fix", "degree"]]),
     "lateral_3d": (ROOT / "demos/scenes/lateral_3d.toml",
-                   ["speed=5%", "friction_ratio=5%"]),
+                   ["lateral_slip=10%", "friction_ratio=5%"], [[]]),
 }
 
 
 def check(name: str, out: pathlib.Path) -> dict:
-    scene_file, targets = SCENES[name]
+    """The advice (each variant; the later ones reuse the calibration) and its check: the
+    advised full run against the fine one (run once)."""
+    scene_file, targets, variants = SCENES[name]
     folder = out / name
-    cmd = [sys.executable, "-m", "fenics_rolling", "advise",
-           *([str(scene_file)] if scene_file else []), "--out", str(folder / "advice"),
-           "--force"]
-    for target in targets:
-        cmd += ["--target", target]
-    print(" ".join(cmd), flush=True)
-    result = subprocess.run(cmd, env=study.ENV, text=True, capture_output=True)
-    print(result.stdout[-6000:], result.stderr[-2000:], flush=True)
-    advice = json.loads((folder / "advice" / "advice.json").read_text())
     scene = load_scene(scene_file)
-    plan = advise.Plan(scene, advice["calibration"]["time"])
-    chosen = next(c for c in advice["candidates"] if c["name"] == advice["advised"])
-    finest = advise.Config(plan.dim, "nonlinear", scene.mesh.degree,
-                           FINE_3D if plan.dim == 3 else min(plan.factors))
     width = scene.wheel.width
-    runs = {}
-    for role, overrides in (("advised", chosen_overrides(plan, chosen)),
-                            ("fine", plan.overrides(finest, calibration=False))):
+
+    def full_run(role: str, overrides: list[str]) -> dict:
         case = study.run_case(overrides, folder / role, scene=scene_file)
         print(f"  {name} {role}: {case.status}, {case.timing('total'):.1f} s", flush=True)
         dim = int(case.summary.get("scene", {}).get("mesh", {}).get("dim", 2))
-        runs[role] = dict(status=case.status, wall_time=case.timing("total"),
-                          values=advise.measure(case, width if dim == 3 else 1.0),
-                          overrides=overrides)
-    rows = []
-    for text in targets:
-        target = advise.Target.parse(text)
-        q = target.quantity
-        fine, got = runs["fine"]["values"][q], runs["advised"]["values"][q]
+        return dict(status=case.status, wall_time=case.timing("total"),
+                    values=advise.measure(case, width if dim == 3 else 1.0),
+                    overrides=overrides)
+
+    results, fine = {}, None
+    for i, extra in enumerate(variants):
+        cmd = [sys.executable, "-m", "fenics_rolling", "advise",
+               *([str(scene_file)] if scene_file else []), "--out", str(folder / "advice"),
+               "--reuse" if i else "--force", *extra]
+        for target in targets:
+            cmd += ["--target", target]
+        print(" ".join(cmd), flush=True)
+        result = subprocess.run(cmd, env=study.ENV, text=True, capture_output=True)
+        print(result.stdout[-6000:], result.stderr[-2000:], flush=True)
+        advice = json.loads((folder / "advice" / "advice.json").read_text())
+        plan = advise.Plan(scene, advice["calibration"]["time"])
+        chosen = next(c for c in advice["candidates"] if c["name"] == advice["advised"])
+        finest = advise.Config(plan.dim, "nonlinear", scene.mesh.degree,
+                               FINE_3D if plan.dim == 3 else min(plan.factors))
+        if fine is None:
+            fine = full_run("fine", plan.overrides(finest, calibration=False))
+        advised = full_run(f"advised-{chosen['name']}", chosen_overrides(plan, chosen))
         fine_config = next((c for c in advice["candidates"] if c["name"] == finest.name), None)
-        rows.append(dict(target=str(target), allowed=target.allowed(fine),
-                         predicted=chosen["errors"][q], measured=abs(got - fine),
-                         fine_estimated=fine_config["errors"][q] if fine_config else math.nan,
-                         advised_value=got, fine_value=fine))
-    return dict(scene=str(scene_file or "<embedded default>"), advised=advice["advised"],
-                met=advice["met"], advice_wall_time=advice["advice_wall_time"],
-                predicted_wall_time=chosen["predicted_wall_time"], runs=runs, rows=rows,
-                fine=finest.name)
+        rows = []
+        for text in targets:
+            target = advise.Target.parse(text)
+            q = target.quantity
+            rows.append(dict(target=str(target), allowed=target.allowed(fine["values"][q]),
+                             predicted=chosen["errors"][q],
+                             measured=abs(advised["values"][q] - fine["values"][q]),
+                             fine_estimated=(fine_config["errors"][q] if fine_config
+                                             else math.nan),
+                             advised_value=advised["values"][q], fine_value=fine["values"][q]))
+        label = " ".join([name, *extra])
+        results[label] = dict(
+            scene=str(scene_file or "<embedded default>"), advised=advice["advised"],
+            met=advice["met"], advice_wall_time=advice["advice_wall_time"],
+            calibration_wall_time=advice["calibration"]["wall_time"],
+            predicted_wall_time=chosen["predicted_wall_time"],
+            runs=dict(advised=advised, fine=fine), rows=rows, fine=finest.name)
+    return results
 
 
 def chosen_overrides(plan: advise.Plan, chosen: dict) -> list[str]:
@@ -92,13 +104,13 @@ def chosen_overrides(plan: advise.Plan, chosen: dict) -> list[str]:
 
 def table(results: dict) -> str:
     lines = ["| scene | advised | target | predicted error | measured vs fine | fine's own "
-             "estimate | advised run | fine run | advice |", "|---|---|---|---|---|---|---|---|---|"]
+             "estimate | advised run | fine run | calibration |", "|---|---|---|---|---|---|---|---|---|"]
     for name, r in results.items():
         for i, row in enumerate(r["rows"]):
             lead = (f"| {name} | {r['advised']} |" if i == 0 else "| | |")
             tail = (f" {r['runs']['advised']['wall_time']:.0f} s | "
                     f"{r['runs']['fine']['wall_time']:.0f} s ({r['fine']}) | "
-                    f"{r['advice_wall_time']:.0f} s |" if i == 0 else " | | |")
+                    f"{r['calibration_wall_time']:.0f} s |" if i == 0 else " | | |")
             lines.append(f"{lead} {row['target']} (±{row['allowed']:.3g}) | "
                          f"{row['predicted']:.3g} | {row['measured']:.3g} | "
                          f"{row['fine_estimated']:.3g} |{tail}")
@@ -116,9 +128,9 @@ def main(argv=None) -> int:
     path = out / "checks.json"
     results = json.loads(path.read_text()) if path.exists() else {}
     for name in ([args.only] if args.only else SCENES):
-        results[name] = check(name, out)
+        results.update(check(name, out))
         path.write_text(json.dumps(study.finite(results), indent=1) + "\n")
-        (out / "checks.md").write_text(table({n: results[n] for n in SCENES if n in results}))
+        (out / "checks.md").write_text(table(results))
     print(table(results))
     return 0
 

@@ -100,14 +100,16 @@ def fake_case(values: dict, rate: float, tmp: pathlib.Path, warnings=()) -> stud
                       run_folder.Run(tmp, meta, series, {}, {}))
 
 
-def made_up(plan: advise.Plan, tmp: pathlib.Path, width: float = 1.0) -> dict:
+def made_up(plan: advise.Plan, tmp: pathlib.Path, width: float = 1.0,
+            solid: float = 0.0) -> dict:
     """Made-up calibration runs of a plan: each level's error halving (order 1), the
-    linearised kinds off by 0.3 % (corotational) and 20 % (linear), cost 4x per level."""
+    linearised kinds off by 0.3 % (corotational) and 20 % (linear), 3D runs off by ``solid``
+    from 2D (where the plan calibrates both), cost 4x per level and 5x in 3D."""
     cases = {}
     for name, c in plan.cases().items():
         error = 0.01 * c.factor * (1.0 if c.degree == plan.scene.mesh.degree else 3.0)
         shift = {"nonlinear": 0.0, "linear-corotational": 0.003, "linear": 0.2}[c.kind]
-        value = 1.0 + error + shift
+        value = 1.0 + error + shift + (solid if c.dim == 3 and not plan.lateral else 0.0)
         values = {q: value for q in advise.QUANTITIES}
         for q in advise.FORCES:
             values[q] = value * (width if c.dim == 3 else 1.0)
@@ -130,6 +132,24 @@ def test_a_scene_with_a_lateral_force_is_never_advised_2d(tmp_path):
         assert chosen["config"]["dim"] == 3, text
         flat = [c for c in advice["candidates"] if c["config"]["dim"] == 2]
         assert flat and all("lateral axle force" in c["reasons"][0] for c in flat)
+
+
+def test_a_free_sided_tyre_is_advised_2d_only_where_plane_strain_is_close_enough(tmp_path):
+    """A 3D scene with free sides: the plan runs 3D on the coarse level beside the 2D ladder.
+    Made-up 3D runs 2 % off the 2D ones (the cost of plane strain): for a 5 % target the
+    cheaper 2D model is advised, for 1.4 % the 3D one on the fine level (its estimate, the 2D
+    ladder's discretisation error there, 1 %, meets it where 2D's 1 % + 2 % does not)."""
+    scene = load_scene(None, ["mesh.dim=3", "wheel.width=0.1", "time.drive_time=0.1"])
+    plan = advise.Plan(scene, 0.1)
+    dims = [c.dim for c in plan.cases().values()]
+    assert dims.count(3) == 1 and dims.count(2) >= 5
+    cases = made_up(plan, tmp_path, 0.1, solid=0.02)
+    loose = advise.analyse(plan, cases, [advise.Target.parse("friction_ratio=5%")])
+    assert loose["advised"].startswith("2d-")
+    tight = advise.analyse(plan, cases, [advise.Target.parse("friction_ratio=1.4%")])
+    assert tight["advised"] == "3d-nonlinear-p2-x0.5" and tight["met"]
+    flat = [c for c in tight["candidates"] if c["config"]["dim"] == 2 and not c["reasons"]]
+    assert flat and not any(c["meets"] for c in flat)
 
 
 def test_the_advice_on_made_up_runs_follows_its_rules(tmp_path):

@@ -245,7 +245,14 @@ def test_interrupted_run_exits_130_and_leaves_readable_files(tmp_path, sig):
             break
         time.sleep(0.5)
     proc.send_signal(sig)
-    _, stderr = proc.communicate(timeout=120)
+    try:
+        _, stderr = proc.communicate(timeout=120)
+    except subprocess.TimeoutExpired:        # where it is stuck (the CLI's faulthandler)
+        proc.send_signal(signal.SIGUSR1)
+        time.sleep(2)
+        proc.kill()
+        _, stderr = proc.communicate()
+        pytest.fail(f"no stop 120 s after signal {sig}; its stacks:\n{stderr[-6000:]}")
     assert proc.returncode == 130, stderr
     assert "Traceback" not in stderr
     rows, _ = assert_readable(out, "interrupted")
