@@ -254,11 +254,13 @@ class Plan:
         """The --set overrides of a configuration (the calibration drive's or the full)."""
         sc = self.scene
         f = config.factor
+        size = min(sc.mesh.size * f, self.max_size)        # the cap, to the last digit
+        dt = sc.time.dt * f
         items = [f"mesh.dim={config.dim}", f"model.kind={config.kind}",
-                 f"mesh.degree={config.degree}", f"mesh.size={sc.mesh.size * f!r}",
-                 f"time.dt={sc.time.dt * f!r}", f"time.dt_min={min(sc.time.dt_min, sc.time.dt * f)!r}"]
+                 f"mesh.degree={config.degree}", f"mesh.size={size!r}", f"time.dt={dt!r}",
+                 f"time.dt_min={min(sc.time.dt_min, dt)!r}"]
         if sc.mesh.tread_size != "auto":
-            items.append(f"mesh.tread_size={sc.mesh.tread_size * f!r}")
+            items.append(f"mesh.tread_size={min(sc.mesh.tread_size * f, size)!r}")
         if config.dim == 2 and sc.mesh.dim == 3:
             items.append("model.sides=free")
         if config.dim == 3 and sc.mesh.dim == 3:
@@ -482,8 +484,9 @@ def _dimension(plan: Plan, runs: dict, candidates: list, nonlinear: dict, d0: in
                                predicted_wall_time=math.nan, measured=False, reasons=[why]))
 
     if plan.lateral:
-        ruled_out(2, f"the scene has a lateral axle force (loads.lateral_force = "
-                     f"{sc.loads.lateral_force:g} N/m), which 2D cannot carry")
+        force = sc.loads.lateral_force / sc.width            # per metre of width
+        ruled_out(2, f"the scene has a lateral axle force ({force:g} N/m), which 2D cannot "
+                     "carry")
         return
     if not plan.free_3d:
         ruled_out(3, "3D not needed: " + (

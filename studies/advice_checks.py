@@ -11,7 +11,7 @@ reports, per quantity, the advice's predicted error, the measured difference to 
 the fine run's own estimated error, the two runs' wall times, and the advice's own.
 
     .venv/bin/python studies/advice_checks.py [--out results/advice_checks] [--only NAME]
-        [--force]
+        [--force | --reuse]
 
 Writes ``checks.json`` and ``checks.md`` (the README's table) in ``--out``, and the folders of
 the advice and the runs. Hours of CPU for all three; ``--only`` one scene.
@@ -39,11 +39,11 @@ SCENES = {
     "stiff_rolling": (ROOT / "demos/scenes/stiff_rolling.toml",
                       ["z1=2%", "friction_ratio=2%"], [[], ["--fix", "degree"]]),
     "lateral_3d": (ROOT / "demos/scenes/lateral_3d.toml",
-                   ["lateral_slip=10%", "friction_ratio=5%"], [[]]),
+                   ["lateral_force=5%", "friction_ratio=10%"], [[]]),
 }
 
 
-def check(name: str, out: pathlib.Path) -> dict:
+def check(name: str, out: pathlib.Path, reuse: bool = False) -> dict:
     """The advice (each variant; the later ones reuse the calibration) and its check: the
     advised full run against the fine one (run once)."""
     scene_file, targets, variants = SCENES[name]
@@ -52,7 +52,13 @@ def check(name: str, out: pathlib.Path) -> dict:
     width = scene.wheel.width
 
     def full_run(role: str, overrides: list[str]) -> dict:
-        case = study.run_case(overrides, folder / role, scene=scene_file)
+        done = folder / role / "run.json"
+        if reuse and done.exists() and json.loads(done.read_text()).get("status") \
+                == "completed" and load_scene(scene_file, study.case_overrides(overrides)) \
+                == load_scene(None, data=json.loads(done.read_text())["scene"]):
+            case = study.read_case(overrides, folder / role)
+        else:
+            case = study.run_case(overrides, folder / role, scene=scene_file)
         print(f"  {name} {role}: {case.status}, {case.timing('total'):.1f} s", flush=True)
         dim = int(case.summary.get("scene", {}).get("mesh", {}).get("dim", 2))
         return dict(status=case.status, wall_time=case.timing("total"),
@@ -63,7 +69,7 @@ def check(name: str, out: pathlib.Path) -> dict:
     for i, extra in enumerate(variants):
         cmd = [sys.executable, "-m", "fenics_rolling", "advise",
                *([str(scene_file)] if scene_file else []), "--out", str(folder / "advice"),
-               "--reuse" if i else "--force", *extra]
+               "--reuse" if i or reuse else "--force", *extra]
         for target in targets:
             cmd += ["--target", target]
         print(" ".join(cmd), flush=True)
@@ -82,8 +88,12 @@ def check(name: str, out: pathlib.Path) -> dict:
         for text in targets:
             target = advise.Target.parse(text)
             q = target.quantity
+            star = advice["reference"][q]["value"]
             rows.append(dict(target=str(target), allowed=target.allowed(fine["values"][q]),
                              predicted=chosen["errors"][q],
+                             predicted_relative=chosen["errors"][q] / abs(star),
+                             measured_relative=abs(advised["values"][q] - fine["values"][q])
+                             / abs(fine["values"][q]),
                              measured=abs(advised["values"][q] - fine["values"][q]),
                              fine_estimated=(fine_config["errors"][q] if fine_config
                                              else math.nan),
@@ -103,17 +113,20 @@ def chosen_overrides(plan: advise.Plan, chosen: dict) -> list[str]:
 
 
 def table(results: dict) -> str:
-    lines = ["| scene | advised | target | predicted error | measured vs fine | fine's own "
-             "estimate | advised run | fine run | calibration |", "|---|---|---|---|---|---|---|---|---|"]
+    """The README's table: per scene (and variant) and target, the advice's predicted error
+    (on the calibration drive) and the advised full run's distance to the fine full run, both
+    relative to the value, and the wall times (serial, the machine shared by two checks)."""
+    lines = ["| scene | advised | target | predicted error | advised vs fine run | advised "
+             "run | fine run | calibration |", "|---|---|---|---|---|---|---|---|"]
     for name, r in results.items():
         for i, row in enumerate(r["rows"]):
-            lead = (f"| {name} | {r['advised']} |" if i == 0 else "| | |")
+            lead = f"| {name} | {r['advised']}{'' if r['met'] else ' (not met)'} |" \
+                if i == 0 else "| | |"
             tail = (f" {r['runs']['advised']['wall_time']:.0f} s | "
                     f"{r['runs']['fine']['wall_time']:.0f} s ({r['fine']}) | "
                     f"{r['calibration_wall_time']:.0f} s |" if i == 0 else " | | |")
-            lines.append(f"{lead} {row['target']} (±{row['allowed']:.3g}) | "
-                         f"{row['predicted']:.3g} | {row['measured']:.3g} | "
-                         f"{row['fine_estimated']:.3g} |{tail}")
+            lines.append(f"{lead} {row['target']} | {100 * row['predicted_relative']:.2g} % | "
+                         f"{100 * row['measured_relative']:.2g} % |{tail}")
     return "\n".join(lines) + "\n"
 
 
@@ -122,13 +135,16 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default="results/advice_checks")
     parser.add_argument("--only", choices=list(SCENES))
     parser.add_argument("--force", action="store_true")
+    parser.add_argument("--reuse", action="store_true",
+                        help="reuse the calibration and the full runs that match their scene")
     args = parser.parse_args(argv)
-    out = study.prepare_out("advice_checks", args.out, args.force,
-                            owned=tuple(SCENES) if args.only is None else (args.only,))
+    out = (pathlib.Path(args.out) if args.reuse else study.prepare_out(
+        "advice_checks", args.out, args.force,
+        owned=tuple(SCENES) if args.only is None else (args.only,)))
     path = out / "checks.json"
     results = json.loads(path.read_text()) if path.exists() else {}
     for name in ([args.only] if args.only else SCENES):
-        results.update(check(name, out))
+        results.update(check(name, out, args.reuse))
         path.write_text(json.dumps(study.finite(results), indent=1) + "\n")
         (out / "checks.md").write_text(table(results))
     print(table(results))

@@ -224,10 +224,11 @@ def test_the_corotational_kind_is_advised_for_2_percent_not_for_0_1(calibrated):
 
 @serial
 def test_the_error_estimates_bound_the_true_errors(calibrated):
-    """Every run of the calibration: its estimated error |Q - Q*| + u* is at least its
-    difference to the fine run (h and dt / 4), on every quantity but the slip, whose mesh
-    error on this coarse tread does not converge monotonically (the advice says so: its order
-    is not observed). The fine run's own error is of the order of u*/4."""
+    """Every run of the calibration (but the linear kind's, rejected by its validity angle):
+    its estimated error |Q - Q*| + u* is at least its distance to the fine run (h and dt a
+    quarter of the scene's), on every quantity of a 2D run. The fine run's own error, about
+    u*/2 at the order 1 assumed here (two levels: the scene's mesh is the coarsest the wheel
+    allows), is part of that distance, so the bound is tested with the fine run's error in."""
     runs, fine = calibrated
     advice = runs["loose"][1]
     checked = 0
@@ -236,9 +237,9 @@ def test_the_error_estimates_bound_the_true_errors(calibrated):
             continue
         estimate = next(c for c in advice["candidates"] if c["name"] == name)["errors"]
         for q in advise.QUANTITIES:
-            if q == "slip_velocity":
+            if q in advise.LATERAL:
                 continue
             true = abs(run["values"][q] - fine[q])
             assert estimate[q] >= true, (name, q, estimate[q], true)
             checked += 1
-    assert checked >= 15
+    assert checked >= 4 * 6
