@@ -635,6 +635,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"fenics-rolling advise: {err}", file=sys.stderr)
         return FAILED
     advice["advice_wall_time"] = time.perf_counter() - start
+    advice["reused"] = len(reused)
     advice["scene"] = args.scene or "<embedded default>"
     advice["overrides"] = list(args.set)
     chosen = next(c for c in advice["candidates"] if c["name"] == advice["advised"])
@@ -682,9 +683,13 @@ def _table(advice: dict, targets: Sequence[Target]) -> None:
          f"{advice['own_level_wall_time']:.3g} s")
     for note in advice["notes"]:
         _say(f"note: {note}")
-    _say(f"the advice took {advice['advice_wall_time']:.0f} s of wall time (calibration runs "
-         f"{advice['calibration']['wall_time']:.0f} s in all): "
-         f"{advice['advice_wall_time'] / wall:.1f} times the advised run")
+    calibration = advice["calibration"]["wall_time"]
+    reused = advice.get("reused", 0)
+    _say(f"the advice's own cost: its calibration runs took {calibration:.0f} s in all, "
+         f"{calibration / wall:.1f} times the advised run"
+         + (f"; {reused} of them were reused, and this advice took "
+            f"{advice['advice_wall_time']:.0f} s" if reused else
+            f"; the advice took {advice['advice_wall_time']:.0f} s of wall time"))
 
 
 def _nan_last(value: float) -> float:

@@ -33,6 +33,10 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 #: The fine run's factor in 3D (h and dt x 0.7: 3 times the dofs of the scene's own mesh).
 FINE_3D = 0.7
+#: Its solver: at 44k dofs "auto" takes Newton with GMRES + GAMG (select.GAMG_FROM_DOFS),
+#: which took 14 s a step on the lateral scene's drive (8-25 iterations); the condensed solver
+#: settled it at 0.75 s a step.
+FINE_SOLVER_3D = ["solver.snes_type=condensed"]
 #: name: (scene file or None, targets, the advice's variants: extra arguments of each)
 SCENES = {
     "default": (None, ["friction_ratio=1%", "slip_velocity=10%"], [[]]),
@@ -81,7 +85,8 @@ def check(name: str, out: pathlib.Path, reuse: bool = False) -> dict:
         finest = advise.Config(plan.dim, "nonlinear", scene.mesh.degree,
                                FINE_3D if plan.dim == 3 else min(plan.factors))
         if fine is None:
-            fine = full_run("fine", plan.overrides(finest, calibration=False))
+            fine = full_run("fine", plan.overrides(finest, calibration=False)
+                            + (FINE_SOLVER_3D if plan.dim == 3 else []))
         advised = full_run(f"advised-{chosen['name']}", chosen_overrides(plan, chosen))
         fine_config = next((c for c in advice["candidates"] if c["name"] == finest.name), None)
         rows = []
