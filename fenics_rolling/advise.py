@@ -40,7 +40,8 @@ from the runs (``predicted`` in advice.json).
 **Choice.** Among the candidates that no rule rejects, the cheapest (its predicted wall time
 for the scene's full settle and drive, serially: the mesh plus the calibration's time per
 simulated second, the JIT compile left out as the calibration did it) whose every estimated
-error is within its target; costs within ``COST_NOISE`` of the cheapest count as equal, and
+error is within its target; costs within ``COST_NOISE`` of the cheapest (or a calibration
+run's ``TIMING_JITTER`` scaled to the full run, if more) count as equal, and
 of those the one that is cheaper by construction is taken (``_by_construction``), so that the
 choice does not flip with the timing noise. The rules, each a reason in the table: a run that diverged or was warned (a step too
 large for the contact, the linear kind's validity angle); the linear kind when the full drive
@@ -104,10 +105,14 @@ ORDER_MIN, ORDER_MAX, ORDER_ASSUMED = 0.5, 2.0, 1.0
 STEPS_PER_PERIOD = 20
 #: The calibration drive when --calibration-time is not given: min(drive_time, this) (s).
 CALIBRATION_TIME = 0.2
-#: Predicted costs within this fraction of the cheapest are equal: the timings of the same
-#: calibration run on a 2-core machine differed by up to 20 % with other work running (the
-#: corotational kind's 5.4 and 5.9 s). Among them the advisor takes the cheapest by construction.
+#: Predicted costs within this fraction of the cheapest are equal: two calibrations of the
+#: default scene on a 2-core machine with other work running predicted its own level's run at
+#: 15.1 and 18.3 s (21 %). Among them the advisor takes the cheapest by construction.
 COST_NOISE = 0.25
+#: A calibration run's timing can also jump by a fixed amount (s), whatever its length: five
+#: repeats of one 0.5 s run spread by 0.07 s, and one run in fourteen was more than 0.15 s
+#: slower. Scaled to the full run, it widens the band where calibration runs are short.
+TIMING_JITTER = 0.25
 #: The kinds by their work per step, least first.
 KIND_WORK = ("linear", "linear-corotational", "nonlinear")
 #: Exit statuses.
@@ -342,18 +347,16 @@ def analyse(plan: Plan, cases: dict[str, study.Case], targets: Sequence[Target],
     candidates = []
 
     def add(config: Config, errors: dict, wall: float, measured: bool, reasons: list[str]):
-        candidates.append(dict(config=dataclasses.asdict(config), name=config.name,
-                               errors=errors, predicted_wall_time=wall, measured=measured,
-                               reasons=reasons))
+        candidates.append(_candidate(config, errors, wall, measured, reasons))
 
-    base = {n: runs[n] for n in ladder}
     nonlinear = {configs[n].factor: runs[n] for n in ladder}
+    ladder_errors = {f: estimate(run["values"]) for f, run in nonlinear.items()}
     own = nonlinear[1.0]
     rotation = _full_rotation(cases[Config(dim, "nonlinear", d0, 1.0).name], sc,
                               plan.calibration_time)
     for factor, run in nonlinear.items():
         config = Config(dim, "nonlinear", d0, factor)
-        add(config, estimate(run["values"]), run["predicted_wall_time"], True,
+        add(config, ladder_errors[factor], run["predicted_wall_time"], True,
             _rules(plan, config, run))
     # the other kinds: measured on one level, predicted on the others
     kinds = ([("linear-corotational", plan.factors[0])] if plan.lateral else
@@ -370,7 +373,7 @@ def analyse(plan: Plan, cases: dict[str, study.Case], targets: Sequence[Target],
             config = Config(dim, kind, d0, factor)
             measured = factor == at
             errors = (estimate(run["values"]) if measured else
-                      {q: estimate(nl["values"])[q] + shift[q] for q in QUANTITIES})
+                      {q: ladder_errors[factor][q] + shift[q] for q in QUANTITIES})
             wall = (run["predicted_wall_time"] if measured
                     else nl["predicted_wall_time"] * ratio)
             reasons = _rules(plan, config, run if measured else nl)
@@ -386,7 +389,7 @@ def analyse(plan: Plan, cases: dict[str, study.Case], targets: Sequence[Target],
         else:
             add(config, dict.fromkeys(QUANTITIES, math.nan), math.nan, True,
                 [f"its calibration run {run['status']}: {run['error']}"])
-    _dimension(plan, runs, candidates, nonlinear, d0)
+    _dimension(plan, runs, candidates, nonlinear, ladder_errors)
     own_config = dict(dim=sc.mesh.dim, kind=sc.model.kind, degree=d0, level=1.0)
     for c in candidates:
         config = dict(c["config"], level=c["config"]["factor"])
@@ -401,7 +404,8 @@ def analyse(plan: Plan, cases: dict[str, study.Case], targets: Sequence[Target],
     meeting = [c for c in eligible if c["meets"]]
     if meeting:
         cheapest = min(c["predicted_wall_time"] for c in meeting)
-        near = [c for c in meeting if c["predicted_wall_time"] <= (1.0 + COST_NOISE) * cheapest]
+        band = max(COST_NOISE * cheapest, TIMING_JITTER * full / simulated)
+        near = [c for c in meeting if c["predicted_wall_time"] <= cheapest + band]
         chosen, met = min(near, key=_by_construction), True
     else:
         def worst(c):
@@ -411,7 +415,7 @@ def analyse(plan: Plan, cases: dict[str, study.Case], targets: Sequence[Target],
         if not pool:
             raise RuntimeError("no calibration run of a candidate completed")
         chosen, met = min(pool, key=worst), False
-    finest = max((r["predicted_wall_time"] for r in base.values()), default=math.nan)
+    finest = max(r["predicted_wall_time"] for r in nonlinear.values())
     notes = [f"{t}: the quantity's value {reference[t.quantity]['value']:.3g} is not resolved "
              f"by the calibration (its uncertainty {reference[t.quantity]['uncertainty']:.3g} "
              "is as large); give an absolute tolerance"
@@ -475,13 +479,26 @@ def _validity(run: dict, rotation: float) -> list[str]:
     return [f"warned: {w}" for w in run["warnings"] if w.startswith(VALIDITY_WARNING)]
 
 
-def _dimension(plan: Plan, runs: dict, candidates: list, nonlinear: dict, d0: int) -> None:
-    """The other dimension's candidates and their reasons (see the module's docstring)."""
+def _candidate(config: Config | dict, errors: dict, wall: float, measured: bool,
+               reasons: list[str], name: str | None = None) -> dict:
+    """A candidate of the advice: its configuration, estimated errors, predicted wall time,
+    whether it was run (else ``predicted``), and the reasons that rule it out."""
+    return dict(config=config if isinstance(config, dict) else dataclasses.asdict(config),
+                name=name or config.name, errors=errors, predicted_wall_time=wall,
+                measured=measured, reasons=reasons)
+
+
+def _dimension(plan: Plan, runs: dict, candidates: list, nonlinear: dict,
+               ladder_errors: dict) -> None:
+    """The other dimension's candidates and their reasons (see the module's docstring);
+    ``ladder_errors``: the nonlinear ladder's estimates by level."""
     sc = plan.scene
+    d0 = sc.mesh.degree
+
     def ruled_out(dim: int, why: str) -> None:       # a dimension, at every level and kind
-        candidates.append(dict(config=dict(dim=dim, kind="any", degree="any", factor="any"),
-                               name=f"{dim}d-any", errors=dict.fromkeys(QUANTITIES, math.nan),
-                               predicted_wall_time=math.nan, measured=False, reasons=[why]))
+        candidates.append(_candidate(dict(dim=dim, kind="any", degree="any", factor="any"),
+                                     dict.fromkeys(QUANTITIES, math.nan), math.nan, False,
+                                     [why], name=f"{dim}d-any"))
 
     if plan.lateral:
         force = sc.loads.lateral_force / sc.width            # per metre of width
@@ -508,15 +525,11 @@ def _dimension(plan: Plan, runs: dict, candidates: list, nonlinear: dict, d0: in
     ratio = solid["seconds_per_simulated_second"] / nonlinear[coarse][
         "seconds_per_simulated_second"]
     for factor, nl in nonlinear.items():
-        config = Config(3, "nonlinear", d0, factor)
         # the in-plane discretisation error taken as the 2D ladder's; the cost grows with the
         # third dimension's refinement as well (one more factor of 1/factor per level)
         wall = nl["predicted_wall_time"] * ratio * (coarse / factor)
-        est = next(c for c in candidates if c["name"] == Config(2, "nonlinear", d0, factor).name)
-        errors = {q: est["errors"][q] - shift[q] for q in QUANTITIES}
-        candidates.append(dict(config=dataclasses.asdict(config), name=config.name,
-                               errors=errors, predicted_wall_time=wall,
-                               measured=factor == coarse, reasons=[]))
+        candidates.append(_candidate(Config(3, "nonlinear", d0, factor), ladder_errors[factor],
+                                     wall, factor == coarse, []))
 
 
 # -- the command -------------------------------------------------------------------------------
@@ -556,7 +569,7 @@ def _say(message: str = "") -> None:
     print(message, flush=True)
 
 
-def _reusable(folder: pathlib.Path, scene: Scene) -> bool:
+def reusable(folder: pathlib.Path, scene: Scene) -> bool:
     """Whether a calibration folder holds a completed run of exactly ``scene``."""
     meta = run_folder.read_json(folder / run_folder.SUMMARY)
     if meta.get("status") != "completed" or "scene" not in meta:
@@ -609,16 +622,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         out = pathlib.Path(args.out or os.path.join("results", f"{stem}-advice"))
         if not args.reuse:
             try:
-                study.prepare_out("fenics-rolling advise", out, args.force,
-                                  owned=("calibration",))
-            except SystemExit:
-                raise AdviceError(f"--out {out}: holds files (give --force to replace the "
-                                  "advice there, or --reuse to reuse its runs)") from None
+                study.prepare_folder(out, args.force, owned=("calibration",))
+            except run_folder.FolderError as err:
+                raise AdviceError(f"{err} (or --reuse to reuse its runs)") from None
     except AdviceError as err:
         print(f"fenics-rolling advise: {err}", file=sys.stderr)
         return BAD_INPUT
     root = out / "calibration"
-    reused = {n for n in configs if args.reuse and _reusable(root / n, scenes[n])}
+    reused = {n for n in configs if args.reuse and reusable(root / n, scenes[n])}
     todo = {n: [*args.set, *plan.overrides(c)] for n, c in configs.items() if n not in reused}
     _say(f"fenics-rolling advise: {len(configs)} calibration runs of "
          f"{args.scene or 'the default scene'} (settle {scene.time.settle_time:g} s, drive "

@@ -55,7 +55,6 @@ import os
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 
 from fenics_rolling.physics import friction as friction_laws
 from fenics_rolling.scene_toml import (
@@ -71,7 +70,6 @@ from fenics_rolling.scene_toml import (
     quantity,
     noting_defaults,
     read_sections,
-    read_toml,
     scene_to_dict,
     scene_to_toml,
     validate,
@@ -615,8 +613,8 @@ def load_scene(
         SceneError: If the file cannot be read or parsed, or any value is invalid.
         TypeError: If ``overrides`` is a single string rather than a sequence of strings.
     """
-    sections, given = read_sections(path, overrides, SECTIONS, data)
-    note = _legacy_totals(path, data, sections, given)
+    sections, given, user = read_sections(path, overrides, SECTIONS, data)
+    note = _legacy_totals(path, user, sections, given)
     if note:
         if notes is None:
             warnings.warn(note, SceneNote, stacklevel=2)
@@ -632,12 +630,10 @@ class SceneNote(UserWarning):
     """How a scene was read where that is not what a reader of the file might assume."""
 
 
-def _legacy_totals(path, data, sections: dict, given: set[str]) -> str | None:
-    """Read an old 3D scene's loads as the totals they were written as (`load_scene`): updates
-    ``sections["loads"]`` and returns the note, or None where the scene is not one."""
-    if path is None and data is None:
-        return None
-    user = read_toml(Path(path)) if path is not None else data
+def _legacy_totals(path, user: dict, sections: dict, given: set[str]) -> str | None:
+    """Read an old 3D scene's loads as the totals they were written as (`load_scene`; ``user``:
+    the file's tables, or the data given): updates ``sections["loads"]`` and returns the note,
+    or None where the scene is not one."""
     if user.get("mesh", {}).get("dim") != 3 or "loads.basis" in given:
         return None
     keys = [key for key in WIDTH_LOADS if f"loads.{key}" in given]

@@ -246,7 +246,7 @@ def _default_data(sections: Mapping[str, type]) -> dict[str, dict[str, Any]]:
     return data
 
 
-def read_toml(path: Path) -> dict[str, Any]:
+def _read_toml(path: Path) -> dict[str, Any]:
     """Read and parse a TOML file, turning every failure into a one-line `SceneError`."""
     try:
         raw = path.read_bytes()
@@ -316,16 +316,17 @@ def read_sections(
     overrides: Sequence[str],
     sections: Mapping[str, type],
     data: Mapping[str, Any] | None = None,
-) -> tuple[dict[str, Any], set[str]]:
+) -> tuple[dict[str, Any], set[str], dict[str, Any]]:
     """The validated section objects ``{name: sections[name](**table)}`` of the embedded default
     scene updated by the file ``path`` (or the tables ``data``, e.g. a run.json's resolved
     scene) and then by the ``--set`` strings ``overrides``, as
-    `fenics_rolling.scene.load_scene` describes, and the "section.key" names the user gave.
+    `fenics_rolling.scene.load_scene` describes, the "section.key" names the user gave, and
+    the file's own tables (or ``data``).
     Where the file or the overrides name any of a section's ``one_of`` keys, the others of them
     become "none" first (`Section`)."""
     if isinstance(overrides, str):
         raise TypeError("overrides must be a sequence of strings, not a single string")
-    user: dict[str, Any] = dict(data or {}) if path is None else read_toml(Path(path))
+    user: dict[str, Any] = dict(data or {}) if path is None else _read_toml(Path(path))
     _check_structure(user, sections)
     # two layers on the default: the file (or data), then all the --set overrides together
     layers = [{section: dict(table) for section, table in user.items()}, {}]
@@ -351,7 +352,7 @@ def read_sections(
             built[name] = cls(**table)
         except SceneError as err:
             raise noting_defaults(err, given) from None
-    return built, given
+    return built, given, user
 
 
 # --------------------------------------------------------------------------------------------

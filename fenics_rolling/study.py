@@ -277,14 +277,20 @@ def prepare_out(prog: str, out: str | os.PathLike, force: bool,
     With ``force`` the study's own sub-folders ``owned`` (earlier case folders) are removed,
     other files are kept and the study's files are overwritten.
     """
-    out = pathlib.Path(out)
     try:
-        if not (force and out.is_dir()):
-            return run_folder.prepare(out, force=False)
-        for sub in owned:
-            shutil.rmtree(out / sub, ignore_errors=True)
+        return prepare_folder(out, force, owned)
     except run_folder.FolderError as err:
         fail(prog, str(err))
+
+
+def prepare_folder(out: str | os.PathLike, force: bool,
+                   owned: Sequence[str] = ("cases",)) -> pathlib.Path:
+    """``prepare_out`` without ending the process: raises ``run_folder.FolderError``."""
+    out = pathlib.Path(out)
+    if not (force and out.is_dir()):
+        return run_folder.prepare(out, force=False)
+    for sub in owned:
+        shutil.rmtree(out / sub, ignore_errors=True)
     return out
 
 

@@ -56,10 +56,8 @@ def check(name: str, out: pathlib.Path, reuse: bool = False) -> dict:
     width = scene.wheel.width
 
     def full_run(role: str, overrides: list[str]) -> dict:
-        done = folder / role / "run.json"
-        if reuse and done.exists() and json.loads(done.read_text()).get("status") \
-                == "completed" and load_scene(scene_file, study.case_overrides(overrides)) \
-                == load_scene(None, data=json.loads(done.read_text())["scene"]):
+        if reuse and advise.reusable(folder / role, load_scene(
+                scene_file, study.case_overrides(overrides))):
             case = study.read_case(overrides, folder / role)
         else:
             case = study.run_case(overrides, folder / role, scene=scene_file)
