@@ -48,6 +48,17 @@ def test_bad_input_is_one_line_and_exit_2(args, message, capsys, tmp_path):
     assert not (tmp_path / "a").exists()
 
 
+def test_an_out_folder_holding_files_is_one_line_and_exit_2(capsys, tmp_path):
+    """An --out that holds files is refused before any run, in one line (not the study's
+    line and then the advisor's), naming --force and --reuse; the file is kept."""
+    (tmp_path / "kept.txt").write_text("mine")
+    assert advise.main(["--target", "z1=1%", "--out", str(tmp_path)]) == advise.BAD_INPUT
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--force" in err and "--reuse" in err
+    assert (tmp_path / "kept.txt").read_text() == "mine"
+    assert not (tmp_path / "calibration").exists()
+
+
 @serial
 def test_bad_target_from_the_command_line():
     """The same through the console command: exit status 2, one line, no traceback."""
