@@ -1,37 +1,86 @@
-"""Every dolfinx call whose name or signature changed between releases lives here.
+"""Every dolfinx, UFL and numpy call whose name or signature changed between releases lives here.
 
-The project targets Debian 12's dolfinx 0.5.2. Porting to a later dolfinx should touch only this
-file: function spaces (``fem.FunctionSpace`` became ``fem.functionspace``), ``u.vector`` (became
-``u.x.petsc_vec``), the bounding-box API, ``gmshio.model_to_mesh`` and the form constructor.
+The project runs on Debian 12's dolfinx 0.5.2 (UFL 2022.2, numpy 1.24) and Debian 13's dolfinx
+0.9.0 (UFL 2024.2, basix.ufl elements, numpy 2). Each function below branches on a feature of
+the installed release (``hasattr``), never on a version number:
+
+- function spaces: ``fem.VectorFunctionSpace`` / ``ufl.MixedElement`` (0.5) became
+  ``fem.functionspace`` with a value shape / ``basix.ufl.mixed_element`` (0.9);
+- ``u.vector`` became ``u.x.petsc_vec``;
+- ``dolfinx.fem.petsc`` must be imported by name (0.9);
+- the bounding-box tree: ``BoundingBoxTree``/``compute_collisions`` became
+  ``bb_tree``/``compute_collisions_points``;
+- ``gmshio.model_to_mesh`` builds an unghosted mesh by default (0.9): the ghost mode of 0.5.2,
+  ``shared_facet``, is asked for by its partitioner, so a run is partitioned alike on both;
+- ``V.element.interpolation_points`` is a method up to 0.9 and a property from 0.10;
+- ``np.trapz`` is ``np.trapezoid`` in numpy 2.
+
+No module outside this one names any of these (``tests/test_compat.py`` greps the tree).
 """
 
 from __future__ import annotations
 
 
+import inspect
+
 import numpy as np
 import ufl
-from dolfinx import fem, geometry
-from dolfinx.io import XDMFFile, gmshio
+from dolfinx import common, fem, geometry
+from dolfinx.io import XDMFFile
+from dolfinx.mesh import GhostMode, create_cell_partitioner
 from mpi4py import MPI
 from petsc4py import PETSc
 
 import dolfinx
+import dolfinx.fem.petsc  # noqa: F401  (0.9 no longer imports it with dolfinx.fem)
+
+try:                                    # dolfinx <= 0.9
+    from dolfinx.io import gmshio as _gmsh_io
+except ImportError:                     # dolfinx >= 0.10
+    from dolfinx.io import gmsh as _gmsh_io
 
 DOLFINX_VERSION = dolfinx.__version__
 
+#: The trapezoidal rule, ``np.trapezoid`` (numpy 2) or ``np.trapz`` (numpy 1).
+trapezoid = getattr(np, "trapezoid", None) or np.trapz
 
-def vector_space(msh, degree: int) -> fem.FunctionSpace:
-    """Vector Lagrange space of the given degree."""
-    return fem.VectorFunctionSpace(msh, ("Lagrange", degree))
+
+def _space(msh, family: str, degree: int, shape: tuple = ()) -> fem.FunctionSpace:
+    """A Lagrange-type space of the given family and degree with value ``shape``."""
+    if hasattr(fem, "functionspace"):                        # dolfinx >= 0.7
+        return fem.functionspace(msh, (family, degree, shape) if shape else (family, degree))
+    if shape:
+        return fem.VectorFunctionSpace(msh, (family, degree), dim=shape[0])
+    return fem.FunctionSpace(msh, (family, degree))
+
+
+def vector_space(msh, degree: int, family: str = "Lagrange",
+                 dim: int | None = None) -> fem.FunctionSpace:
+    """Vector space of the given family and degree with ``dim`` components (the mesh's
+    geometric dimension by default)."""
+    return _space(msh, family, degree, (dim or msh.geometry.dim,))
 
 
 def scalar_space(msh, degree: int) -> fem.FunctionSpace:
     """Scalar Lagrange space of the given degree."""
-    return fem.FunctionSpace(msh, ("Lagrange", degree))
+    return _space(msh, "Lagrange", degree)
+
+
+def mixed_vector_space(msh, degree: int, count: int) -> fem.FunctionSpace:
+    """The product of ``count`` vector Lagrange spaces of the given degree (one mixed space)."""
+    gdim = msh.geometry.dim
+    if hasattr(ufl, "VectorElement"):                        # UFL <= 2023.1
+        el = ufl.VectorElement("Lagrange", msh.ufl_cell(), degree)
+        return fem.FunctionSpace(msh, ufl.MixedElement([el] * count))
+    import basix.ufl
+    el = basix.ufl.element("Lagrange", msh.basix_cell(), degree, shape=(gdim,))
+    return fem.functionspace(msh, basix.ufl.mixed_element([el] * count))
 
 
 def petsc_vector(u: fem.Function) -> PETSc.Vec:
     """The PETSc vector wrapping a Function's dof array (owned and ghosts)."""
+    if hasattr(u.x, "petsc_vec"):                            # dolfinx >= 0.8
+        return u.x.petsc_vec
     return u.vector
 
 
@@ -74,20 +123,44 @@ def assemble_matrix_into(A: PETSc.Mat, form: fem.FormMetaClass, bcs=()) -> None:
 
 
 def mesh_from_gmsh(model, comm: MPI.Comm, rank: int, gdim: int):
-    """Distribute a gmsh model built on ``rank``: returns (mesh, cell_tags, facet_tags)."""
-    return gmshio.model_to_mesh(model, comm, rank, gdim=gdim)
+    """Distribute a gmsh model built on ``rank``: returns (mesh, cell_tags, facet_tags).
+
+    The mesh is ghosted by shared facets on every release (0.5.2's default; 0.9's is none)."""
+    kwargs = {}
+    if "partitioner" in inspect.signature(_gmsh_io.model_to_mesh).parameters:
+        kwargs["partitioner"] = create_cell_partitioner(GhostMode.shared_facet)
+    data = _gmsh_io.model_to_mesh(model, comm, rank, gdim=gdim, **kwargs)
+    if hasattr(data, "facet_tags"):                          # dolfinx >= 0.10: MeshData
+        return data.mesh, data.cell_tags, data.facet_tags
+    return data
+
+
+def gmsh_initialize() -> None:
+    """``gmsh.initialize()`` without a signal handler of its own: from gmsh 4.11 it installs
+    one for SIGINT ("interruptible") and leaves the default action behind at ``finalize``,
+    which would end a run at Ctrl-C without its files closed (``runner._StopFlag``)."""
+    import gmsh
+    if "interruptible" in inspect.signature(gmsh.initialize).parameters:
+        gmsh.initialize(interruptible=False)
+    else:
+        gmsh.initialize()
 
 
 def expression(expr, V: fem.FunctionSpace) -> fem.Expression:
     """Compile a UFL expression for interpolation into ``V``."""
-    return fem.Expression(expr, V.element.interpolation_points())
+    points = V.element.interpolation_points
+    return fem.Expression(expr, points() if callable(points) else points)
 
 
 def locate_points(msh, points: np.ndarray) -> np.ndarray:
     """For each point (shape (n, 3)), the local cell containing it, or -1 if this rank has none."""
     tdim = msh.topology.dim
-    tree = geometry.BoundingBoxTree(msh, tdim)
-    candidates = geometry.compute_collisions(tree, points)
+    if hasattr(geometry, "bb_tree"):                         # dolfinx >= 0.7
+        tree = geometry.bb_tree(msh, tdim)
+        candidates = geometry.compute_collisions_points(tree, points)
+    else:
+        tree = geometry.BoundingBoxTree(msh, tdim)
+        candidates = geometry.compute_collisions(tree, points)
     colliding = geometry.compute_colliding_cells(msh, candidates, points)
     cells = np.full(len(points), -1, dtype=np.int32)
     for i in range(len(points)):
@@ -111,6 +184,14 @@ def locate_dofs_sub(V_sub, V_collapsed, dim: int, entities: np.ndarray):
     """(dofs of the parent space, dofs of the collapsed sub-space) of one component on the
     closure of mesh entities; the first are unrolled indices into the parent's dof array."""
     return fem.locate_dofs_topological((V_sub, V_collapsed), dim, entities)
+
+
+def timing(name: str) -> tuple[int, float]:
+    """(calls, wall seconds) of a named dolfinx Timer in this process: ``common.timing`` gives
+    (count, wall, user, sys) up to 0.9 and (count, timedelta) from 0.10."""
+    record = common.timing(name)
+    wall = record[1].total_seconds() if hasattr(record[1], "total_seconds") else record[1]
+    return int(record[0]), float(wall)
 
 
 def global_dofs(V: fem.FunctionSpace) -> int:

@@ -60,7 +60,7 @@ def _distribute(comm: MPI.Comm, add, gdim: int, centre, outer_radius: float,
                 hub_radius: float) -> WheelMesh:
     """Build the gmsh model on rank 0 with ``add(gmsh.model)`` and distribute it."""
     if comm.rank == 0:
-        gmsh.initialize()
+        compat.gmsh_initialize()
         gmsh.option.setNumber("General.Terminal", 0)
         add(gmsh.model)
     msh, _, facet_tags = compat.mesh_from_gmsh(gmsh.model, comm, 0, gdim=gdim)

@@ -27,6 +27,8 @@ import time
 from dolfinx import common
 from mpi4py import MPI
 
+from fenics_rolling import compat
+
 SECTIONS = ("mesh", "jit", "residual assembly", "jacobian assembly", "factorisation", "solve",
             "rigid-body integrals", "output")
 #: The sections a nonlinear solve calls; what it spends beyond them is its "solve". "jit": the
@@ -47,10 +49,9 @@ def timer(section: str) -> common.Timer:
 def _total(section: str) -> tuple[int, float]:
     """(calls, wall seconds) of one section in this process so far."""
     try:
-        count, wall, _, _ = common.timing(PREFIX + section)
+        return compat.timing(PREFIX + section)
     except RuntimeError:        # never started in this process
-        count, wall = 0, 0.0
-    return int(count), float(wall)
+        return 0, 0.0
 
 
 def _totals() -> dict[str, tuple[int, float]]:

@@ -9,6 +9,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from conftest import simulation
+from fenics_rolling import compat
 from fenics_rolling.models.linear import owned_rows
 from fenics_rolling.solvers.anderson import AndersonMixing
 
@@ -30,7 +31,7 @@ def test_condensed_newton_step_solves_the_tangent_system(backend):
     p, solver = sim.problem, sim.solver
     assert solver.backend == backend
     d0 = owned_rows(p.u_n, 2)
-    p.u.vector.array[:] = (d0 + 1e-5).ravel()
+    compat.petsc_vector(p.u).array[:] = (d0 + 1e-5).ravel()
     p.u.x.scatter_forward()
     entry = solver._factor()
     p.assemble_residual(solver.b)

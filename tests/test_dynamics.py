@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from conftest import annulus_mass, annulus_polar_inertia, column, simulation, slope
+from fenics_rolling import compat
 
 #: The kinds these closed forms hold for: "linear" turns its stress with the body only to first
 #: order (tests/test_models.py shows where it departs). The corotational kind's projection
@@ -40,7 +41,7 @@ def test_small_moment_rolls_without_slip(kind):
     _, z1 = column(sim, "z1", "drive")
     _, alpha = column(sim, "alpha", "drive")
     _, z2 = column(sim, "z2", "drive")
-    rolled = np.trapz(z2 - sim.scene.bedding.level, alpha)
+    rolled = compat.trapezoid(z2 - sim.scene.bedding.level, alpha)
     assert z1[-1] - z1[0] == pytest.approx(rolled, rel=1e-2)
 
 
@@ -151,7 +152,7 @@ def test_push_starts_with_the_consistent_acceleration():
     sim.settle()
     p = sim.problem
     mass = p.wheel_mass
-    a_x = p.body.vectors["x"].dot(p.a_n.vector) / mass
+    a_x = p.body.vectors["x"].dot(compat.petsc_vector(p.a_n)) / mass
     F_T = p.scalar("tangential_force")
     assert abs(F_T) > 0.5 * sim.weight          # the push makes the patch slide
     assert a_x == pytest.approx(F_T / mass, rel=1e-3)

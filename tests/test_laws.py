@@ -8,6 +8,7 @@ import ufl
 from dolfinx import fem, mesh
 from mpi4py import MPI
 
+from fenics_rolling import compat
 from fenics_rolling.physics import contact, kinematics, materials
 
 MSH = mesh.create_unit_square(MPI.COMM_SELF, 1, 1)
@@ -48,7 +49,7 @@ def test_bedding_pressure_only_below_level():
 
 
 def test_green_strain_and_rate_vanish_for_rigid_rotation():
-    V = fem.VectorFunctionSpace(MSH, ("Lagrange", 1))
+    V = compat.vector_space(MSH, 1)
     theta, rate = 0.7, 3.0
     c, s = math.cos(theta), math.sin(theta)
     u, v = fem.Function(V), fem.Function(V)

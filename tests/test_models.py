@@ -259,6 +259,6 @@ def test_linearised_forces_are_gradients_of_energy_and_dissipation(kind):
         assert abs(moment) <= 1e-9 * p.scene.wheel.outer_radius * MPI.COMM_WORLD.allreduce(
             np.sum(np.abs(elastic)))
         # and the energy of the state turned rigidly does not change
-        p.u_n.vector.array[:] = d.ravel()
+        compat.petsc_vector(p.u_n).array[:] = d.ravel()
         p.u_n.x.scatter_forward()
         assert model.turned_energy(2.0) == pytest.approx(model.turned_energy(0.0), rel=1e-9)

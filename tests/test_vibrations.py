@@ -23,6 +23,7 @@ import pytest
 from mpi4py import MPI
 
 from conftest import ROOT, SUBPROCESS_ENV
+from fenics_rolling import compat
 from fenics_rolling.post import peak_verdicts, vibrations
 
 SCRIPT = ROOT / "studies" / "vibrations.py"
@@ -197,7 +198,7 @@ def test_stiff_wheel_bounces_at_the_rigid_winkler_frequency():
     def carried(sink):
         a = math.sqrt(R * R - (R - sink) ** 2)
         x = np.linspace(-a, a, 20001)
-        return kb * np.trapz(sink - R + np.sqrt(R * R - x * x), x), a
+        return kb * compat.trapezoid(sink - R + np.sqrt(R * R - x * x), x), a
 
     lo, hi = 1e-7, 0.05
     for _ in range(80):

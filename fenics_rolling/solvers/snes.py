@@ -26,7 +26,7 @@ import atexit
 import dataclasses
 
 import numpy as np
-from dolfinx import fem, la
+from dolfinx import fem
 from petsc4py import PETSc
 
 from fenics_rolling import compat, profiling
@@ -125,8 +125,11 @@ def rigid_body_modes(V: fem.FunctionSpace) -> PETSc.NullSpace:
         vec.setArray(mode.reshape(-1))
         vectors.append(vec)
     # Gram-Schmidt twice: orthonormal to rounding also where the mesh is far from the origin
-    la.orthonormalize(vectors)
-    la.orthonormalize(vectors)
+    for _ in range(2):
+        for i, vec in enumerate(vectors):
+            for prior in vectors[:i]:
+                vec.axpy(-vec.dot(prior), prior)
+            vec.normalize()
     return PETSc.NullSpace().create(vectors=vectors, comm=comm)
 
 
@@ -306,3 +309,11 @@ class _RankOneShell:
         if self.pair is not None:
             a, g = self.pair
             y.axpy(g.dot(x), a)
+
+    def multTranspose(self, mat, x: PETSc.Vec, y: PETSc.Vec) -> None:
+        """(A + a g^T)^T x = A^T x + g (a . x): PETSc 3.22's trust region (Cauchy point of
+        its dogleg) multiplies by the transpose."""
+        self.A.multTranspose(x, y)
+        if self.pair is not None:
+            a, g = self.pair
+            y.axpy(a.dot(x), g)

@@ -21,6 +21,8 @@ import math
 
 import numpy as np
 
+from fenics_rolling import compat
+
 
 #: timeseries.csv column -> steady summary key, for the quantities compared.
 COMPARED = {"tangential_force": "tangential_force", "normal_force": "normal_force",
@@ -50,8 +52,8 @@ def late_means(series: dict, fraction: float) -> tuple[dict, dict, dict, tuple[f
     for column in COMPARED:
         tt, y = drive(series, column)
         tt, y = tt[tt >= t0], y[tt >= t0]
-        mean[column] = float(np.trapz(y, tt) / np.ptp(tt))
-        std[column] = float(np.sqrt(np.trapz((y - mean[column]) ** 2, tt) / np.ptp(tt)))
+        mean[column] = float(compat.trapezoid(y, tt) / np.ptp(tt))
+        std[column] = float(np.sqrt(compat.trapezoid((y - mean[column]) ** 2, tt) / np.ptp(tt)))
         drift[column] = float(np.polyfit(tt - tt[0], y, 1)[0])
     return mean, std, drift, (float(t0), float(t[-1]))
 
@@ -62,7 +64,7 @@ def rolling_resistance(series: dict, t0: float, moment: float, level: float = 0.
     t, f = drive(series, "tangential_force")
     _, z2 = drive(series, "z2")
     keep = t >= t0
-    return float(moment - np.trapz(f[keep] * (z2[keep] - level), t[keep]) / np.ptp(t[keep]))
+    return float(moment - compat.trapezoid(f[keep] * (z2[keep] - level), t[keep]) / np.ptp(t[keep]))
 
 
 def relative(steady: dict, transient: dict) -> dict:

@@ -38,6 +38,7 @@ import numpy as np
 import ufl
 from dolfinx import fem
 
+from fenics_rolling import compat
 from fenics_rolling.physics import contact, forms, kinematics, loads, materials
 
 
@@ -48,8 +49,7 @@ UPWIND = 1.0
 
 def mixed_space(msh, degree: int) -> fem.FunctionSpace:
     """(u, Z): two vector Lagrange fields of the mesh's degree."""
-    el = ufl.VectorElement("Lagrange", msh.ufl_cell(), degree)
-    return fem.FunctionSpace(msh, ufl.MixedElement([el, el]))
+    return compat.mixed_vector_space(msh, degree, 2)
 
 
 class SteadyForms:

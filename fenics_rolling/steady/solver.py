@@ -329,7 +329,7 @@ class SteadySolver:
         two-valued at a vertex, and in the stick zone, where p_t/p_n follows s/nu ~ 1e-4 of
         the speed, nodal values alternate between vertex and mid-edge nodes."""
         if self._patch is None:
-            Q = fem.VectorFunctionSpace(self.problem.msh, ("DG", 0), dim=6)
+            Q = compat.vector_space(self.problem.msh, 0, family="DG", dim=6)
             self._patch = (Q, compat.create_form(self.forms.patch_form(Q)))
         Q, form = self._patch
         b = compat.assemble_vector_new(form)
