@@ -1,4 +1,4 @@
-# fenics_rolling: `make demo` and `make test` do all the set-up on a fresh Debian 12 machine
+# fenics_rolling: `make demo` and `make test` do all the set-up on a fresh Debian 12 or 13 machine
 # (as root, or with sudo), and are idempotent: a second run installs nothing.
 
 SHELL := /bin/bash
@@ -7,12 +7,21 @@ PY := $(VENV)/bin/python
 APT_PACKAGES := python3-dolfinx python3-petsc4py python3-mpi4py python3-gmsh python3-pytest \
 	python3-matplotlib python3-h5py python3-slepc4py python3-venv python3-setuptools python3-pip libopenblas0 \
 	openmpi-bin make
+# Pictures of the wheel: Debian 12 has no pyvista, and its venv takes pyvista and imageio from
+# PyPI (requirements-pypi.txt; those VTK wheels draw off-screen by EGL). Later releases package
+# them; their VTK draws on X only, so they also get Xvfb (fenics_rolling/post/display.py).
+CODENAME := $(shell . /etc/os-release 2>/dev/null && echo $$VERSION_CODENAME)
+ifeq ($(CODENAME),bookworm)
+PYPI_REQUIREMENTS := requirements-pypi.txt
+else
+APT_PACKAGES += python3-pyvista python3-imageio xvfb xauth
+PYPI_REQUIREMENTS :=
+endif
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # Open MPI refuses root unless told; one rank per core, no BLAS threads on top of MPI ranks.
 export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
-export OMPI_MCA_rmaps_base_oversubscribe := 1
-MPIRUN := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 mpirun -n 2
+MPIRUN := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 mpirun --oversubscribe -n 2
 DEMO_OUT ?= results/demo
 
 .PHONY: setup demo test test-serial test-mpi benchmark study clean
@@ -32,12 +41,12 @@ apt:
 	fi
 
 # The venv sees Debian's dolfinx through --system-site-packages; our package is installed
-# editable, and PyPI gives only what Debian lacks (requirements-pypi.txt). Rebuilt only when
-# those files change or the venv is missing.
-$(VENV)/.installed: pyproject.toml requirements-pypi.txt | apt
+# editable, and PyPI gives only what Debian lacks (Debian 12: requirements-pypi.txt). Rebuilt
+# only when those files change or the venv is missing.
+$(VENV)/.installed: pyproject.toml requirements-pypi.txt Makefile | apt
 	@[ -x $(PY) ] && $(PY) -c "import dolfinx" 2>/dev/null || /usr/bin/python3 -m venv --system-site-packages $(VENV)
 	$(PY) -m pip install --quiet --no-build-isolation --no-deps -e .
-	$(PY) -m pip install --quiet -r requirements-pypi.txt
+	$(if $(PYPI_REQUIREMENTS),$(PY) -m pip install --quiet -r $(PYPI_REQUIREMENTS))
 	@touch $@
 
 demo: setup

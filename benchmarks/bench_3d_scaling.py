@@ -110,7 +110,7 @@ def worker(args) -> None:
 def run_one(solver: str, mesh: str, ranks: int, steps: int, folder: pathlib.Path) -> dict:
     size, tread = MESHES[mesh]
     target = folder / f"{solver}_{mesh}_{ranks}.json"
-    cmd = ["mpirun", "-n", str(ranks), sys.executable, __file__, "--worker", "--solver", solver,
+    cmd = ["mpirun", "--oversubscribe", "-n", str(ranks), sys.executable, __file__, "--worker", "--solver", solver,
            "--size", str(size), "--tread", str(tread), "--steps", str(steps),
            "--json", str(target)]
     proc = subprocess.run(cmd, env=dict(study.ENV, PYTHONPATH=str(HERE.parent)),

@@ -34,7 +34,7 @@ def run(ranks: int, overrides: list[str]) -> dict:
     cmd = [sys.executable, "-m", "fenics_rolling", "run", "--out", str(folder), "--force",
            "--quiet"] + [a for o in overrides for a in ("--set", o)]
     if ranks > 1:
-        cmd = ["mpirun", "-n", str(ranks)] + cmd
+        cmd = ["mpirun", "--oversubscribe", "-n", str(ranks)] + cmd
     start = time.perf_counter()
     subprocess.run(cmd, check=True, env=ENV)
     wall = time.perf_counter() - start

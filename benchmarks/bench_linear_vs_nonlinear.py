@@ -41,7 +41,7 @@ MONITOR = re.compile(r"^\s*(\d+) (?:SNES Function|condensed Newton residual) nor
 def command(ranks: int, folder: pathlib.Path, overrides: list[str], extra=()) -> list[str]:
     cmd = [sys.executable, "-m", "fenics_rolling", "run", "--out", str(folder), "--force",
            "--quiet"] + [a for o in overrides for a in ("--set", o)] + list(extra)
-    return (["mpirun", "-n", str(ranks)] if ranks > 1 else []) + cmd
+    return (["mpirun", "--oversubscribe", "-n", str(ranks)] if ranks > 1 else []) + cmd
 
 
 def histories(text: str) -> list[list[float]]:

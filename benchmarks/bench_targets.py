@@ -208,7 +208,7 @@ def main() -> None:
     OUT.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, __file__, "--floor-only", "--repeat", str(args.repeat)]
     if args.ranks > 1:
-        cmd = ["mpirun", "-n", str(args.ranks)] + cmd
+        cmd = ["mpirun", "--oversubscribe", "-n", str(args.ranks)] + cmd
     proc = subprocess.run(cmd, env=study.ENV, capture_output=True, text=True, check=True)
     line = next(x for x in proc.stdout.splitlines() if x.startswith("FLOOR "))
     floors = {r["kind"]: r for r in json.loads(line[6:])}

@@ -44,7 +44,7 @@ from fenics_rolling.scene import SceneError, load_scene
 STATUS_BY_CODE = {0: "completed", 2: "bad-input", 3: "diverged", 130: "interrupted"}
 
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           OMPI_MCA_rmaps_base_oversubscribe="1", OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+           OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
 
 #: Overrides every case gets before its own: no field output.
 CASE_BASE = ("output.fields=false",)
@@ -129,7 +129,7 @@ def run_case(overrides: list[str], folder: str | os.PathLike, *, ranks: int = 1,
         cmd += ["--set", item]
     cmd += list(petsc_options)
     if ranks > 1:
-        cmd = ["mpirun", "-n", str(ranks)] + cmd
+        cmd = ["mpirun", "--oversubscribe", "-n", str(ranks)] + cmd
     start = time.perf_counter()
     try:
         proc = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=timeout)

@@ -79,7 +79,7 @@ def test_resume_continues_a_completed_run_in_place_and_refuses_another_scene(tmp
     assert _cli("run", "--out", str(whole), "--quiet", *keys,
                 "--set", "time.drive_time=0.15").returncode == 0
     assert _cli("run", "--out", str(part), "--quiet", *keys).returncode == 0
-    resumed = subprocess.run(["mpirun", "-n", "2", sys.executable, "-m", "fenics_rolling", "run",
+    resumed = subprocess.run(["mpirun", "--oversubscribe", "-n", "2", sys.executable, "-m", "fenics_rolling", "run",
                               "--resume", str(part), "--quiet", "--set", "time.drive_time=0.15"],
                              env=SUBPROCESS_ENV, capture_output=True, text=True, timeout=600)
     assert resumed.returncode == 0, resumed.stderr

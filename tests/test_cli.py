@@ -278,7 +278,7 @@ def test_mpirun_two_ranks_reproduces_serial(tmp_path, kind, law):
                       f"friction.law={law}"]
     serial = cli("run", "--out", str(tmp_path / "serial"), "--quiet", *sets(scene))
     assert serial.returncode == 0, serial.stderr
-    parallel = subprocess.run(["mpirun", "-n", "2"] + CLI + [
+    parallel = subprocess.run(["mpirun", "--oversubscribe", "-n", "2"] + CLI + [
         "run", "--out", str(tmp_path / "mpi"), "--quiet", *sets(scene)],
         capture_output=True, text=True, env=ENV, timeout=900)
     assert parallel.returncode == 0, parallel.stderr

@@ -41,7 +41,7 @@ def test_demo_runs(demo: pathlib.Path, ranks: int, tmp_path):
         pytest.skip("run under mpirun -n 2 only (MPI_ONLY)")
     cmd = [sys.executable, str(demo)]
     if ranks > 1:
-        cmd = ["mpirun", "-n", str(ranks)] + cmd
+        cmd = ["mpirun", "--oversubscribe", "-n", str(ranks)] + cmd
     result = subprocess.run(cmd, cwd=tmp_path, env=ENV, capture_output=True, text=True,
                             timeout=900)
     assert result.returncode == 0, result.stderr[-3000:]

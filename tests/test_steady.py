@@ -187,7 +187,7 @@ def test_stability_under_mpi_matches_serial(driven, tmp_path):
     out = tmp_path / "stab"
     sets = [f"--set={o}" for o in STEADY + [f"steady.angular_velocity={s['angular_velocity']}",
                                              f"steady.speed={SPEED}", "steady.modes=4"]]
-    subprocess.run(["mpirun", "-n", "2", sys.executable, "-m", "fenics_rolling", "stability",
+    subprocess.run(["mpirun", "--oversubscribe", "-n", "2", sys.executable, "-m", "fenics_rolling", "stability",
                     "--out", str(out), *sets], check=True, env=SUBPROCESS_ENV, cwd=ROOT,
                    capture_output=True, timeout=300)
     for name in ("steady.json", "contact.csv", "steady.xdmf", "eigenvalues.csv",

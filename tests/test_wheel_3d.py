@@ -187,7 +187,7 @@ def test_3d_mpirun_two_ranks_reproduces_serial(tmp_path):
         "solver.snes_type=newtonls", "solver.linear_solver=gamg"]
     sets = [a for o in scene for a in ("--set", o)]
     cli = [sys.executable, "-m", "fenics_rolling", "run", "--quiet"]
-    for name, prefix in (("serial", []), ("mpi", ["mpirun", "-n", "2"])):
+    for name, prefix in (("serial", []), ("mpi", ["mpirun", "--oversubscribe", "-n", "2"])):
         result = subprocess.run(prefix + cli + ["--out", str(tmp_path / name), *sets],
                                 capture_output=True, text=True, env=SUBPROCESS_ENV,
                                 timeout=900)

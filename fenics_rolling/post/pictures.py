@@ -15,8 +15,9 @@ and a title with t and the model kind. Colours run from 0 to the largest value o
 In the pressure pictures the same colours also draw p_n as a diagram under the bedding line
 (a stem per node in contact, its length proportional to p_n).
 
-The drawing functions import pyvista (off-screen VTK, no display needed) when called, and draw
-in a child process when this one has imported dolfinx (see ``_draw``).
+The drawing functions import pyvista (off-screen VTK; a private Xvfb where the VTK build draws
+on X only, see ``display``) when called, and draw in a child process when this one has imported
+dolfinx (see ``_draw``).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import sys
 
 import numpy as np
 
+from fenics_rolling.post import display
 from fenics_rolling.post.fields import (Fields, NothingToDraw, RunInfo, State, default_times,
                                         phase_times, read_fields, read_run_info, von_mises)
 
@@ -52,6 +54,7 @@ def _pyvista():
     except ImportError as err:
         raise RuntimeError("pyvista is not installed: run make setup") from err
     vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)
+    display.ensure_display()
     return pv
 
 
