@@ -259,19 +259,20 @@ class Plan:
         """The --set overrides of a configuration (the calibration drive's or the full)."""
         sc = self.scene
         f = config.factor
-        size = min(sc.mesh.size * f, self.max_size)        # the cap, to the last digit
-        dt = sc.time.dt * f
+        # Python floats: numpy 2's repr of its scalars ("np.float64(...)") is no --set value
+        size = float(min(sc.mesh.size * f, self.max_size))  # the cap, to the last digit
+        dt = float(sc.time.dt * f)
         items = [f"mesh.dim={config.dim}", f"model.kind={config.kind}",
                  f"mesh.degree={config.degree}", f"mesh.size={size!r}", f"time.dt={dt!r}",
-                 f"time.dt_min={min(sc.time.dt_min, dt)!r}"]
+                 f"time.dt_min={float(min(sc.time.dt_min, dt))!r}"]
         if sc.mesh.tread_size != "auto":
-            items.append(f"mesh.tread_size={min(sc.mesh.tread_size * f, size)!r}")
+            items.append(f"mesh.tread_size={float(min(sc.mesh.tread_size * f, size))!r}")
         if config.dim == 2 and sc.mesh.dim == 3:
             items.append("model.sides=free")
         if config.dim == 3 and sc.mesh.dim == 3:
             items.append(f"model.sides={sc.model.sides}")
         if calibration:
-            items += [f"time.drive_time={self.calibration_time!r}", "output.probes=[]",
+            items += [f"time.drive_time={float(self.calibration_time)!r}", "output.probes=[]",
                       "output.checkpoint_every=0"]
         return items
 

@@ -47,6 +47,8 @@ def fmt(value: object) -> str:
     """Format an offending value for a message (``repr``; tuples shown as TOML-like lists)."""
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(fmt(item) for item in value) + "]"
+    if isinstance(value, float):
+        return repr(float(value))        # numpy 2's repr of its scalars names the type
     return repr(value)
 
 
@@ -414,7 +416,7 @@ def _toml_value(value: Any) -> str:
     if isinstance(value, float):
         if not math.isfinite(value):
             raise ValueError(f"cannot write non-finite float {value!r}")
-        return repr(value)
+        return repr(float(value))        # a numpy scalar too (numpy 2's repr names its type)
     if isinstance(value, str):
         return _toml_string(value)
     if isinstance(value, (list, tuple)):

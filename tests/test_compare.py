@@ -50,9 +50,9 @@ def write_run(folder: Path, dt: float, t_end: float = 1.25, status: str = "compl
         writer = csv.writer(f)
         writer.writerow(COLUMNS)
         for i, ti in enumerate(t):
-            writer.writerow([repr(ti), "settle" if ti <= SETTLE else "drive"]
+            writer.writerow([repr(float(ti)), "settle" if ti <= SETTLE else "drive"]
                             + [repr(float(values[c][i])) for c in COLUMNS[2:-1]]
-                            + [repr(dt if i else 0.0)])
+                            + [repr(float(dt if i else 0.0))])
     steps = len(t) - 1
     meta = {"status": status, "scene": {"model": {"kind": kind}} if kind else {},
             "dofs": 1234, "processes": 1,
