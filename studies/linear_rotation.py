@@ -58,9 +58,9 @@ class RotationCase:
     def overrides(self, mode, extra=()) -> list[str]:
         """Base scene, ``extra``, the longer drive, the default (adaptive) step control."""
         return [*mode.mesh, *extra, f"time.settle_time={mode.settle_time}",
-                f"time.drive_time={mode.rotation_drive}", f"time.dt={mode.rotation_dt!r}",
-                f"model.kind={self.kind}", f"loads.moment={self.moment!r}",
-                f"loads.axle_force={self.axle_force!r}"]
+                f"time.drive_time={mode.rotation_drive}", f"time.dt={float(mode.rotation_dt)!r}",
+                f"model.kind={self.kind}", f"loads.moment={float(self.moment)!r}",
+                f"loads.axle_force={float(self.axle_force)!r}"]
 
 
 def rotation_cases(mode, reference: str) -> list[RotationCase]:

@@ -189,8 +189,8 @@ class MapCase:
         key = PARAMETERS[self.parameter][0]
         return [*mode.mesh, *extra, f"time.settle_time={mode.settle_time}",
                 f"time.drive_time={mode.drive_time}", f"model.kind={self.kind}",
-                f"time.integrator={self.integrator}", f"time.dt={self.dt!r}",
-                f"time.dt_min={self.dt!r}", "solver.max_retries=0", f"{key}={self.value!r}"]
+                f"time.integrator={self.integrator}", f"time.dt={float(self.dt)!r}",
+                f"time.dt_min={float(self.dt)!r}", "solver.max_retries=0", f"{key}={float(self.value)!r}"]
 
 
 def map_cases(mode: Mode) -> list[MapCase]:

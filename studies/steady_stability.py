@@ -208,7 +208,7 @@ def main(argv=None) -> int:
     def scene(mesh="coarse", **extra):
         size, tread = MESHES[mesh]
         return [*args.overrides, f"mesh.size={size}", f"mesh.tread_size={tread}",
-                "output.probes=[]", *(f"{KEYS[k]}={v!r}" for k, v in extra.items())]
+                "output.probes=[]", *(f"{KEYS[k]}={float(v)!r}" for k, v in extra.items())]
 
     def run(name, group, points, modes=args.modes, mesh="coarse", track=None, **extra):
         return [dict(r, extra=extra)

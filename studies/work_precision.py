@@ -88,8 +88,8 @@ class Spec:
     def overrides(self) -> list[str]:
         """The scene keys of this point of the grid (``--set`` strings)."""
         return [f"mesh.size={self.mesh[0]!r}", f"mesh.tread_size={self.mesh[1]!r}",
-                f"mesh.degree={self.degree}", f"time.dt={self.dt!r}",
-                f"time.dt_min={min(DEFAULT_DT_MIN, self.dt)!r}",
+                f"mesh.degree={self.degree}", f"time.dt={float(self.dt)!r}",
+                f"time.dt_min={float(min(DEFAULT_DT_MIN, self.dt))!r}",
                 f"time.integrator={self.integrator}", f"model.kind={self.kind}"]
 
     def but(self, **changes) -> "Spec":
