@@ -104,8 +104,9 @@ def assemble_vector_into(b: PETSc.Vec, form: fem.FormMetaClass) -> None:
 
 def assemble_vector_new(form: fem.FormMetaClass) -> PETSc.Vec:
     """Assemble a linear form into a new, ghost-accumulated PETSc vector."""
-    b = fem.petsc.create_vector(form)
-    assemble_vector_into(b, form)
+    b = fem.petsc.assemble_vector(form)     # a new vector on every release (0.10's
+    b.ghostUpdate(addv=PETSc.InsertMode.ADD,  # create_vector takes spaces, not a form)
+                  mode=PETSc.ScatterMode.REVERSE)
     return b
 
 
