@@ -86,3 +86,149 @@ def pytest_configure(config):
         reporter = config.pluginmanager.getplugin("terminalreporter")
         if reporter is not None:
             config.pluginmanager.unregister(reporter)
+
+
+# -- run against run: every column on the scale of the physics it measures ----------------------
+#
+# Two runs of one scene that should agree (serial and 2 ranks, resumed and uninterrupted, two
+# solvers of one equation) are compared column by column, each difference against the scale of
+# what the column measures, never against the column's own size: a residual, a slip in free
+# rolling, a lateral force or a velocity at rest is near zero by nature, and its own maximum is
+# round-off. The tolerances are fractions of these scales (README, "to round-off").
+
+#: Same equations, same partition (a resumed run against the uninterrupted one): what differs is
+#: the order of MPI's and MUMPS' sums on 2 ranks, which changes from run to run (measured up to
+#: 3e-12 of the scales below over 115 steps of stick and slip); 1e-8 leaves a margin of 1000.
+SAME_PARTITION = 1e-8
+#: Another partition (serial against 2 ranks), or another solver of the same residual: the two
+#: solutions differ by Newton's stopping point, |R| <= solver.force_tolerance times the force
+#: scale, carried through the steps of stick and slip (measured up to 6e-8 at
+#: force_tolerance = 1e-9, 2e-7 at the default 1e-6 where Newton's last quadratic step lands far
+#: below its tolerance); 1e-6 leaves a margin of 5 to 15 and is 1000 times the tolerance.
+OTHER_PARTITION = 1e-6
+#: The solver's own counts, equal on one partition but not a physical result: another partition
+#: or solver may take one Newton iteration more where a step's residual ends near the tolerance.
+SOLVER_COUNTS = ("newton_iterations",)
+
+#: The kind of every column of timeseries.csv (``output.timeseries_columns``) and probes.csv.
+COLUMN_KINDS = {
+    **dict.fromkeys(("t", "force_time", "dt"), "time"),
+    **dict.fromkeys(("z1", "z3", "contact_length", "x", "y"), "length"),
+    "z2": "sink",
+    **dict.fromkeys(("alpha", "camber", "yaw"), "angle"),
+    **dict.fromkeys(("v1", "v2", "v3", "slip_velocity", "patch_slip_velocity", "lateral_slip",
+                     "vx", "vy"), "speed"),
+    "omega": "angular_velocity",
+    **dict.fromkeys(("normal_force", "tangential_force", "lateral_force"), "force"),
+    "moment": "moment",
+    **dict.fromkeys(("kinetic_energy", "strain_energy", "bedding_energy", "gravity_energy",
+                     "external_work", "bedding_work", "viscous_dissipation",
+                     "friction_dissipation", "settle_dissipation", "energy_residual"), "energy"),
+    "stick_fraction": "fraction",
+    "friction_ratio": "friction_ratio",
+    "slip_ratio": "slip_ratio",
+    **dict.fromkeys(("phase", "newton_iterations", "retries", "probe"), "exact"),
+}
+
+
+def series(rows) -> dict[str, np.ndarray]:
+    """Columns as arrays, of ``Simulation.rows`` (a list of dicts), of rows read by
+    ``csv.DictReader`` (strings) or of ``run_folder.read_csv``'s columns (kept as they are)."""
+    if isinstance(rows, dict):
+        return rows
+    out = {}
+    for name in rows[0]:
+        values = [r[name] for r in rows]
+        try:
+            out[name] = np.array(values, dtype=float)
+        except ValueError:
+            out[name] = np.array(values, dtype=str)
+    return out
+
+
+def force_scale(scene) -> float:
+    """The force scale F (N/m; N in 3D): the weight on the bedding, (m + m_axle) g + F_G, or
+    an axle load if larger (|M|/R, B/R, |F_Z| + |A|, |F_L|): Newton's tolerance is relative
+    to it (``problem.force_scale``, here from the scene's annulus, without a mesh)."""
+    w, ld, R = scene.wheel, scene.loads, scene.wheel.outer_radius
+    mass = scene.material.density * math.pi * (R**2 - w.hub_radius**2) * scene.width
+    weight = (mass + ld.axle_mass) * ld.gravity + ld.axle_load
+    return max(weight, abs(ld.moment) / R, ld.braking_moment / R,
+               abs(ld.axle_force) + abs(ld.axle_force_amplitude), abs(ld.lateral_force))
+
+
+def static_sink(scene) -> float:
+    """The rigid wheel's sink into the Winkler bedding under F (m): k_b times the overlap's
+    area, 4/3 a d with a = sqrt(2 R d), carries it. The soft tyre sinks somewhat more."""
+    R, k = scene.wheel.outer_radius, scene.bedding.modulus * scene.width
+    return (3.0 * force_scale(scene) / (4.0 * k * math.sqrt(2.0 * R))) ** (2.0 / 3.0)
+
+
+def physical_scales(scene, reference) -> dict[str, object]:
+    """The scale of each column of the reference run (``series``): a number, or per row an
+    array for the ratios. Times: dt; lengths: R; the centre's height z2: the static sink (its
+    motion is the sink and the bounce); angles: 1 rad; speeds: V = the larger of sqrt(g R),
+    the initial speed and the run's top |v1|; angular velocities V / R; forces F
+    (``force_scale``); the moment F R; energies: the run's energy scale E
+    (``study_measures.energy_measures``: the settle's and the drive's work, the top kinetic
+    energy); stick fraction: 1. A ratio is judged by the error its numerator carries: the
+    friction ratio F_T / F_N by (1 + |mu|) F / F_N, the slip ratio s / max(|v1|, |omega| h) by
+    (1 + |ratio|) V / max(|v1|, |omega| h) (nothing at rest, where it is 0 / 0). "exact": 0."""
+    from fenics_rolling import study_measures
+    ref = series(reference)
+    R, F = scene.wheel.outer_radius, force_scale(scene)
+    top = float(np.nanmax(np.abs(ref["v1"]))) if "v1" in ref else 0.0
+    V = max(math.sqrt(scene.loads.gravity * R), abs(scene.time.initial_speed), top)
+    kinds = {"time": scene.time.dt, "length": R, "sink": static_sink(scene), "angle": 1.0,
+             "speed": V, "angular_velocity": V / R, "force": F, "moment": F * R,
+             "fraction": 1.0, "exact": 0.0}
+    if "energy_residual" in ref:
+        kinds["energy"] = study_measures.energy_measures(ref)["energy_scale"]
+    if "friction_ratio" in ref:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            kinds["friction_ratio"] = (1.0 + np.abs(ref["friction_ratio"])) * F / np.abs(
+                ref["normal_force"])
+    if "slip_ratio" in ref:
+        moving = np.maximum(np.abs(ref["v1"]),
+                            np.abs(ref["omega"]) * (ref["z2"] - scene.bedding.level))
+        with np.errstate(divide="ignore"):
+            kinds["slip_ratio"] = np.where(moving > 1e-9, (1.0 + np.abs(ref["slip_ratio"])) * V
+                                           / moving, np.inf)
+    return {name: kinds[COLUMN_KINDS[name]] for name in ref}
+
+
+def differences(scene, reference, other, columns=None, skip=()) -> dict[str, float]:
+    """Per column, max |other - reference| over the rows, in units of its physical scale
+    (``physical_scales``); NaN where both are NaN counts as equal, NaN in one only as inf; a
+    column of "exact" kind gives 0 if equal, inf if not. ``columns`` defaults to all the
+    reference's but ``skip``."""
+    a, b = series(reference), series(other)
+    scales = physical_scales(scene, a)
+    out = {}
+    for name in columns or [c for c in a if c not in skip]:
+        x, y, scale = a[name], b[name], scales[name]
+        assert len(x) == len(y), f"{name}: {len(x)} rows against {len(y)}"
+        if COLUMN_KINDS[name] == "exact":
+            out[name] = 0.0 if np.array_equal(x, y) else math.inf
+            continue
+        same_nan = np.isnan(x) == np.isnan(y)
+        with np.errstate(invalid="ignore"):
+            ratio = np.abs(x - y) / scale
+        ratio = np.where(np.isnan(x) & np.isnan(y), 0.0, np.where(same_nan, ratio, np.inf))
+        out[name] = float(np.max(np.nan_to_num(ratio, nan=np.inf), initial=0.0))
+    return out
+
+
+def assert_runs_agree(scene, reference, other, tolerance: float, columns=None,
+                      skip=()) -> None:
+    """Every column (or ``columns``; all but ``skip``) of ``other`` equals ``reference``'s to
+    ``tolerance`` of its physical scale (``differences``; SAME_PARTITION or OTHER_PARTITION)."""
+    worst = differences(scene, reference, other, columns, skip)
+    if os.environ.get("ROLLING_PRINT_DIFFERENCES") and MPI.COMM_WORLD.rank == 0:
+        scales = physical_scales(scene, series(reference))
+        print("\n" + " ".join(f"{k}={v:.2g}" for k, v in worst.items()))
+        print("scales: " + " ".join(f"{k}={v:.3g}" for k, v in scales.items()
+                                    if np.ndim(v) == 0))
+    bad = {k: v for k, v in worst.items() if not v <= tolerance}
+    assert not bad, (f"differ by more than {tolerance:g} of their physical scales: "
+                     + ", ".join(f"{k} {v:.3g}" for k, v in bad.items()))

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from conftest import COARSE, SUBPROCESS_ENV
+from conftest import (COARSE, OTHER_PARTITION, SAME_PARTITION, SOLVER_COUNTS, SUBPROCESS_ENV,
+                      assert_runs_agree)
 from fenics_rolling import checkpoint, run_folder
 from fenics_rolling.scene import load_scene
 from fenics_rolling.simulation import RunInterrupted, Simulation
@@ -30,10 +31,12 @@ def _simulation(folder=None, stop_at=None, law="arctan"):
 def test_a_resumed_run_reproduces_the_uninterrupted_one(shared_tmp):
     """Stopped at step 30 (settling, "auto" damping adapting) and at step 115 (driving, stick
     and slip), resumed each time from the checkpoint written at the stop: every column of every
-    row equals the uninterrupted run's to round-off (1e-10 of the column's scale; the state,
-    the integrator's history, the audit, the step control and the condensed solver's cached
-    factors are all restored, and exact Coulomb's stick anchors: the run is exact Coulomb's, the
-    state that holds more than the arctan law's). Serially and on 2 ranks."""
+    row equals the uninterrupted run's to round-off (the state, the integrator's history, the
+    audit, the step control and the condensed solver's cached factors are all restored, and
+    exact Coulomb's stick anchors: the run is exact Coulomb's, the state that holds more than
+    the arctan law's). Serially and on 2 ranks. Round-off: SAME_PARTITION, 1e-8 of each
+    column's physical scale (conftest.physical_scales); measured 0 serially, up to 8e-13 on 2
+    ranks, where the order of MPI's and MUMPS' sums changes from run to run."""
     law = "coulomb"
     reference = _simulation(law=law)
     reference.run()
@@ -49,16 +52,7 @@ def test_a_resumed_run_reproduces_the_uninterrupted_one(shared_tmp):
     last = _simulation(shared_tmp, law=law)
     checkpoint.restore(last, *checkpoint.load(shared_tmp))
     last.run()
-    assert [r["t"] for r in last.rows] == pytest.approx([r["t"] for r in reference.rows],
-                                                         abs=1e-12)
-    for name in reference.rows[-1]:
-        if name == "phase":
-            assert [r[name] for r in last.rows] == [r[name] for r in reference.rows]
-            continue
-        a = np.array([r[name] for r in reference.rows], dtype=float)
-        b = np.array([r[name] for r in last.rows], dtype=float)
-        scale = max(np.nanmax(np.abs(a)), 1e-300)
-        assert np.nanmax(np.abs(a - b)) <= 1e-10 * scale, name
+    assert_runs_agree(reference.scene, reference.rows, last.rows, SAME_PARTITION)
     assert [s["step"] for s in last.resumes] == [30, 115]
 
 
@@ -72,7 +66,8 @@ def test_resume_continues_a_completed_run_in_place_and_refuses_another_scene(tmp
     """fenics-rolling run --resume DIR --set time.drive_time=...: the run goes on in DIR, its
     CSV files continue where the checkpoint was (the same rows as a run of the longer drive
     from the start, to round-off), here resumed under mpirun -n 2 from a serial run (serial =
-    2 ranks to round-off, 1e-9 of each column's scale); another scene key, or a folder without
+    2 ranks to round-off: OTHER_PARTITION, 1e-6 of each column's physical scale; measured
+    1e-12); another scene key, or a folder without
     a checkpoint, is refused with one line and exit status 2."""
     keys = [item for key in SCENE for item in ("--set", key)]
     whole, part = tmp_path / "whole", tmp_path / "part"
@@ -86,8 +81,8 @@ def test_resume_continues_a_completed_run_in_place_and_refuses_another_scene(tmp
     a = run_folder.read_csv(whole / "timeseries.csv")
     b = run_folder.read_csv(part / "timeseries.csv")
     assert len(a["t"]) == len(b["t"])
-    for name in ("t", "v1", "omega", "normal_force", "tangential_force", "energy_residual"):
-        assert np.allclose(a[name], b[name], rtol=0, atol=1e-9 * np.max(np.abs(a[name])))
+    assert_runs_agree(load_scene(None, SCENE + ["time.drive_time=0.15"]), a, b, OTHER_PARTITION,
+                      skip=SOLVER_COUNTS)
     meta = run_folder.read_json(part / "run.json")
     assert meta["status"] == "completed" and len(meta["resumed"]) == 1
     refused = _cli("run", "--resume", str(part), "--set", "material.young_modulus=1e7")

@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from conftest import COARSE, SUBPROCESS_ENV
+from conftest import COARSE, OTHER_PARTITION, SOLVER_COUNTS, SUBPROCESS_ENV, assert_runs_agree
 from fenics_rolling import cli as cli_module
+from fenics_rolling import run_folder
 from fenics_rolling.scene import MODEL_KINDS, load_scene
 
 pytestmark = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="starts its own processes")
@@ -285,24 +286,9 @@ def test_mpirun_two_ranks_reproduces_serial(tmp_path, kind, law):
     meta = json.loads((tmp_path / "mpi" / "run.json").read_text())
     assert meta["processes"] == 2
 
-    def load(name):
-        with open(tmp_path / name / "timeseries.csv") as f:
-            return list(csv.DictReader(f))
-
-    a, b = load("serial"), load("mpi")
-    assert len(a) == len(b)
-    with open(tmp_path / "serial" / "probes.csv") as f:
-        pa = list(csv.DictReader(f))
-    with open(tmp_path / "mpi" / "probes.csv") as f:
-        pb = list(csv.DictReader(f))
-    assert len(pa) == len(pb) > 0
-    for column in ("x", "y", "vx", "vy"):
-        x = np.array([float(r[column]) for r in pa])
-        y = np.array([float(r[column]) for r in pb])
-        assert np.max(np.abs(x - y)) <= 1e-6 * max(np.max(np.abs(x)), 1e-30), column
-    for column in ("t", "z1", "z2", "alpha", "v1", "v2", "omega", "slip_velocity",
-                   "normal_force", "tangential_force", "strain_energy", "energy_residual"):
-        x = np.array([float(r[column]) for r in a])
-        y = np.array([float(r[column]) for r in b])
-        scale = max(np.max(np.abs(x)), 1e-30)
-        assert np.max(np.abs(x - y)) <= 1e-6 * scale, column
+    a, b = (run_folder.read_csv(tmp_path / name / "timeseries.csv") for name in ("serial", "mpi"))
+    pa, pb = (run_folder.read_csv(tmp_path / name / "probes.csv") for name in ("serial", "mpi"))
+    assert len(a["t"]) == len(b["t"]) and len(pa["t"]) == len(pb["t"]) > 0
+    built = load_scene(None, scene)
+    assert_runs_agree(built, pa, pb, OTHER_PARTITION)
+    assert_runs_agree(built, a, b, OTHER_PARTITION, skip=SOLVER_COUNTS)

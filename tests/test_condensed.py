@@ -8,7 +8,7 @@ import pytest
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from conftest import simulation
+from conftest import OTHER_PARTITION, SOLVER_COUNTS, assert_runs_agree, simulation
 from fenics_rolling.models.linear import owned_rows
 from fenics_rolling.solvers.anderson import AndersonMixing
 
@@ -81,11 +81,8 @@ def test_condensed_solver_reproduces_newton_on_the_nonlinear_kind():
     assert fallback.solver.fallbacks >= 0.9 * fallback.stats["steps"]
     for other in (condensed, fallback):
         assert len(newton.rows) == len(other.rows)
-        for name in ("z1", "z2", "v1", "omega", "slip_velocity", "tangential_force",
-                     "normal_force", "strain_energy", "energy_residual"):
-            a = np.array([r[name] for r in newton.rows])
-            b = np.array([r[name] for r in other.rows])
-            assert np.max(np.abs(a - b)) <= 1e-5 * np.max(np.abs(a)), name
+        assert_runs_agree(newton.scene, newton.rows, other.rows, OTHER_PARTITION,
+                          skip=SOLVER_COUNTS)
 
 
 def test_anderson_mixing_is_gmres_on_a_linear_problem():

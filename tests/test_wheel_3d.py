@@ -171,15 +171,16 @@ def sim_weight(width: float) -> float:
 def test_3d_mpirun_two_ranks_reproduces_serial(tmp_path):
     """The 3D time series (settle, then a drive with a lateral force) on 2 ranks equals the
     serial one, with the solver of large 3D meshes (Newton, GMRES + GAMG; the condensed one is
-    the 2D test's, test_cli). Tolerance 1e-6 of each column's scale (the lateral columns: of
-    the normal force's and of the speed's), as in the 2D test: partitioning changes the
+    the 2D test's, test_cli). Every column to OTHER_PARTITION, 1e-6 of its physical scale
+    (conftest.physical_scales: the lateral force against the weight, the lateral slip and v3
+    against the speed scale, z3 against R), as in the 2D test: partitioning changes the
     round-off and GAMG's aggregates, and both are held below the Newton tolerance (1e-9 of the
     weight; GMRES to 1e-8 of each Newton residual)."""
-    import csv
     import subprocess
     import sys
 
-    from conftest import SUBPROCESS_ENV
+    from conftest import OTHER_PARTITION, SOLVER_COUNTS, SUBPROCESS_ENV, assert_runs_agree
+    from fenics_rolling import run_folder
 
     scene = COARSE_3D + scaled_loads(0.1) + [
         "time.settle_time=0.06", "loads.ramp_time=0.03", "time.drive_time=0.03",
@@ -193,26 +194,10 @@ def test_3d_mpirun_two_ranks_reproduces_serial(tmp_path):
                                 timeout=900)
         assert result.returncode == 0, result.stderr[-3000:]
 
-    def load(name):
-        with open(tmp_path / name / "timeseries.csv") as f:
-            return list(csv.DictReader(f))
+    a, b = (run_folder.read_csv(tmp_path / name / "timeseries.csv") for name in ("serial", "mpi"))
+    assert len(a["t"]) == len(b["t"]) > 10
 
-    a, b = load("serial"), load("mpi")
-    assert len(a) == len(b) > 10
-
-    def series(rows, column):
-        return np.array([float(r[column]) for r in rows])
-
-    force = np.max(np.abs(series(a, "normal_force")))
-    speed = max(np.max(np.abs(series(a, "v1"))), 1e-30)
-    scales = {"lateral_force": force, "tangential_force": force, "v3": speed,
-              "lateral_slip": speed, "z3": 1e-3}
-    for column in ("z1", "z2", "z3", "alpha", "v1", "v3", "omega", "slip_velocity",
-                   "lateral_slip", "normal_force", "tangential_force", "lateral_force",
-                   "strain_energy", "energy_residual"):
-        x, y = series(a, column), series(b, column)
-        scale = scales.get(column, max(np.max(np.abs(x)), 1e-30))
-        assert np.max(np.abs(x - y)) <= 1e-6 * scale, column
+    assert_runs_agree(load_scene(None, scene), a, b, OTHER_PARTITION, skip=SOLVER_COUNTS)
 
 
 def rotation_matrix(axis: int, angle: float) -> np.ndarray:
