@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from conftest import COARSE, ROOT, SUBPROCESS_ENV, simulation
+from conftest import COARSE, OTHER_PARTITION, ROOT, SUBPROCESS_ENV, assert_runs_agree, simulation
 from fenics_rolling.scene import load_scene
 from fenics_rolling.steady import stability
 from fenics_rolling.steady.solver import SteadySolver
@@ -180,7 +180,8 @@ def test_undamped_frictionless_rolling_is_conservative(undamped):
 
 def test_stability_under_mpi_matches_serial(driven, tmp_path):
     """``fenics-rolling stability`` on 2 ranks gives the serial steady state and leading
-    eigenvalue (to Newton's and the eigen-solver's tolerances, 1e-6), and writes its files."""
+    eigenvalue (to Newton's and the eigen-solver's tolerances: 1e-6 of the forces' and slips'
+    physical scales, of the eigenvalue's modulus), and writes its files."""
     solver, s = driven
     modal, shares, _ = stability.spectrum(solver, 4)
     serial = stability.verdict(modal, shares)["leading_eigenvalue"]
@@ -194,9 +195,16 @@ def test_stability_under_mpi_matches_serial(driven, tmp_path):
                  "stability.json", "modes.xdmf"):
         assert (out / name).exists(), name
     result = json.loads((out / "stability.json").read_text())
-    steady = result["steady"]
-    for key in ("tangential_force", "moment", "normal_force", "slip_ratio"):
-        assert steady[key] == pytest.approx(s[key], rel=1e-6, abs=1e-9), key
+    # serial against 2 ranks (conftest.OTHER_PARTITION) on the physical scales, the summaries
+    # as one-row time series (v1 the speed, omega the rigid body's, z2 the centre's height)
+    keys = ("tangential_force", "moment", "normal_force", "slip_ratio")
+
+    def row(state):
+        return {"v1": np.array([state["speed"]]),
+                "omega": np.array([state["rigid_body_angular_velocity"]]),
+                "z2": np.array([state["centre_height"] + solver.scene.bedding.level]),
+                **{key: np.array([state[key]]) for key in keys}}
+    assert_runs_agree(solver.scene, row(s), row(result["steady"]), OTHER_PARTITION, keys)
     lead = result["leading_eigenvalue"]
     assert complex(lead["real"], lead["imag"]) == pytest.approx(
         complex(serial["real"], serial["imag"]), rel=1e-6)
