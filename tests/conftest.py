@@ -96,15 +96,19 @@ def pytest_configure(config):
 # rolling, a lateral force or a velocity at rest is near zero by nature, and its own maximum is
 # round-off. The tolerances are fractions of these scales (README, "to round-off").
 
-#: Same equations, same partition (a resumed run against the uninterrupted one): what differs is
-#: the order of MPI's and MUMPS' sums on 2 ranks, which changes from run to run (measured up to
-#: 3e-12 of the scales below over 115 steps of stick and slip); 1e-8 leaves a margin of 1000.
+#: Same equations, same partition (a resumed run against the uninterrupted one): bitwise equal
+#: serially; on 2 ranks the order of MPI's and MUMPS' sums changes from run to run (measured up
+#: to 8e-13 of the scales below over 115 steps of stick and slip, in 4 runs); 1e-8 leaves 1e4.
 SAME_PARTITION = 1e-8
-#: Another partition (serial against 2 ranks), or another solver of the same residual: the two
-#: solutions differ by Newton's stopping point, |R| <= solver.force_tolerance times the force
-#: scale, carried through the steps of stick and slip (measured up to 6e-8 at
-#: force_tolerance = 1e-9, 2e-7 at the default 1e-6 where Newton's last quadratic step lands far
-#: below its tolerance); 1e-6 leaves a margin of 5 to 15 and is 1000 times the tolerance.
+#: Another partition (serial against 2 ranks), or another solver of the same residual (the
+#: condensed Newton against PETSc's): both solutions satisfy Newton's |R| <= atol =
+#: solver.force_tolerance x F (``force_scale``; MUMPS' direct solves, GMRES to 1e-8 of each
+#: residual), so they may differ by that tolerance on each scale, carried through the steps.
+#: The tests that compare over settle and drive set force_tolerance = 1e-9; measured: 1.1e-9
+#: condensed against Newton, up to 1.6e-10 serial against 2 ranks (2D), 5e-12 (3D, GAMG),
+#: 8e-11 (the steady state); 1e-6 is 1000 times that tolerance. (test_checkpoint's resume on 2
+#: ranks keeps the default 1e-6 for 25 steps: measured 1e-12, Newton's last step landing far
+#: below its tolerance and both partitions taking the same iterations.)
 OTHER_PARTITION = 1e-6
 #: The solver's own counts, equal on one partition but not a physical result: another partition
 #: or solver may take one Newton iteration more where a step's residual ends near the tolerance.

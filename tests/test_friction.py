@@ -100,9 +100,11 @@ def test_locked_wheel_pushed_sticks_then_slides_at_coulomb():
     - Sliding: F_T = -kappa F_N to round-off (every node on the bound: 1e-9, measured 1e-12),
       and the centre accelerates at (F_Z - kappa F_N) / m (1 %, measured 0.1 %; F_N oscillates
       by 0.4 % about the weight).
-    - At every step and node, |p_t| <= kappa p_n to round-off (1e-9 of kappa p_n: the traction
-      is read back from the anchor, k_t (a - x)), and a node that sticks at two successive
-      steps moved between them by |Delta p_t| / k_t <= 2 kappa p_n / k_t, its elastic slip.
+    - At every step and node, |p_t| <= kappa p_n to round-off (1e-9 of kappa times the patch's
+      peak pressure, not of the node's own p_n, near zero as it lands: the traction is read
+      back from the anchor, k_t (a - x); measured 1.2e-12, against its own p_n 8e-11), and a
+      node that sticks at two successive steps moved between them by |Delta p_t| / k_t <=
+      2 kappa p_n / k_t, its elastic slip.
     - The settled patch carries friction pointing outwards, backwards behind the centre (the
       curved tread, flattened, would contract: friction holds it); the push needs backward
       friction, so the rear saturates first and the stick zone shrinks from the trailing edge:
@@ -127,7 +129,9 @@ def test_locked_wheel_pushed_sticks_then_slides_at_coulomb():
         sim.drive(min(sim.t + sim.scene.time.dt, sim.end_time))
         rows = p.patch_rows()
         nodes, p_n, p_t, stick = rows[:, 0], rows[:, 5], rows[:, 6], rows[:, 7] > 0
-        worst_bound = max(worst_bound, np.max(np.abs(p_t) / (kappa * p_n)))
+        # the bound's round-off on the patch's pressure scale, not on an edge node's own p_n
+        # (near zero as the node lands)
+        worst_bound = max(worst_bound, np.max((np.abs(p_t) - kappa * p_n) / (kappa * p_n.max())))
         x = dict(zip(p.tread_nodes()[1], X0 + p.u_force.x.array.reshape(-1, gdim)[local, 0]))
         now = {n: (x[n], pn, pt) for n, pn, pt, st in zip(nodes, p_n, p_t, stick) if st}
         if before is not None:
@@ -140,7 +144,7 @@ def test_locked_wheel_pushed_sticks_then_slides_at_coulomb():
         before = now
         if stick.any():
             last_stick = rows[stick, 2]
-    assert worst_bound <= 1.0 + 1e-9
+    assert worst_bound <= 1e-9
     assert worst_slip <= 1.0
     assert len(last_stick) and np.all(last_stick > 0.0)
     t, f_t = column(sim, "tangential_force", "drive")

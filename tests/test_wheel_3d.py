@@ -44,8 +44,8 @@ def test_settled_3d_wheel_carries_its_weight(kind, law):
     unstructured mesh is not mirror-symmetric in z; measured 3e-4 W). For every model kind
     (the corotational one turns its frame with the best-fit 3D rotation). Under exact Coulomb
     (the return mapping onto the disc |p_t| <= kappa p_n, (x, z) anchors at every node;
-    serially, for the suite's time) the same, every node of the patch within the disc to round-off (1e-9) and the
-    settled patch sticking."""
+    serially, for the suite's time) the same, every node of the patch within the disc to
+    round-off (1e-9 of kappa times the patch's peak pressure) and the settled patch sticking."""
     width = 0.1
     sim = simulation(*COARSE_3D, *scaled_loads(width), "time.settle_time=0.15",
                      "loads.ramp_time=0.05", f"model.kind={kind}", f"friction.law={law}")
@@ -66,8 +66,10 @@ def test_settled_3d_wheel_carries_its_weight(kind, law):
     assert abs(row["z3"]) < (1e-6 if law == "arctan" else 1e-4)
     rows = sim.problem.patch_rows()        # rank 0 gathers (collective)
     if law == "coulomb" and rows is not None:
-        traction = np.hypot(rows[:, 6], rows[:, 10])
-        assert np.all(traction <= (1.0 + 1e-9) * sc.friction.coefficient * rows[:, 5])
+        # the disc's bound to round-off on the patch's peak pressure (an edge node's own p_n
+        # is near zero as it lands)
+        traction, kappa_p = np.hypot(rows[:, 6], rows[:, 10]), sc.friction.coefficient * rows[:, 5]
+        assert np.all(traction - kappa_p <= 1e-9 * kappa_p.max())
         assert row["stick_fraction"] > 0.5
 
 
