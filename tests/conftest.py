@@ -150,22 +150,32 @@ def series(rows) -> dict[str, np.ndarray]:
     return out
 
 
+def weight(scene) -> float:
+    """The weight on the bedding, (m + m_axle) g + F_G (N/m; N in 3D), m of the scene's
+    annulus (``problem.weight`` without a mesh)."""
+    w, ld = scene.wheel, scene.loads
+    mass = scene.material.density * math.pi * (w.outer_radius**2 - w.hub_radius**2)
+    return (mass * scene.width + ld.axle_mass) * ld.gravity + ld.axle_load
+
+
 def force_scale(scene) -> float:
-    """The force scale F (N/m; N in 3D): the weight on the bedding, (m + m_axle) g + F_G, or
-    an axle load if larger (|M|/R, B/R, |F_Z| + |A|, |F_L|): Newton's tolerance is relative
-    to it (``problem.force_scale``, here from the scene's annulus, without a mesh)."""
-    w, ld, R = scene.wheel, scene.loads, scene.wheel.outer_radius
-    mass = scene.material.density * math.pi * (R**2 - w.hub_radius**2) * scene.width
-    weight = (mass + ld.axle_mass) * ld.gravity + ld.axle_load
-    return max(weight, abs(ld.moment) / R, ld.braking_moment / R,
-               abs(ld.axle_force) + abs(ld.axle_force_amplitude), abs(ld.lateral_force))
+    """The force scale F (N/m; N in 3D) that Newton's tolerance is relative to
+    (``problem.force_scale``): the weight, or an axle load if larger (|M|/R, B/R, |F_Z| + |A|,
+    |F_L|), at least 1e-6 E R (per width)."""
+    ld, R = scene.loads, scene.wheel.outer_radius
+    return max(weight(scene), abs(ld.moment) / R, ld.braking_moment / R,
+               abs(ld.axle_force) + abs(ld.axle_force_amplitude), abs(ld.lateral_force),
+               1e-6 * scene.material.young_modulus * R * scene.width)
 
 
 def static_sink(scene) -> float:
-    """The rigid wheel's sink into the Winkler bedding under F (m): k_b times the overlap's
-    area, 4/3 a d with a = sqrt(2 R d), carries it. The soft tyre sinks somewhat more."""
+    """The rigid wheel's sink into the Winkler bedding under its weight (m): k_b times the
+    overlap's area, 4/3 a d with a = sqrt(2 R d), carries it (the soft tyre sinks somewhat
+    more); R for a weightless wheel."""
     R, k = scene.wheel.outer_radius, scene.bedding.modulus * scene.width
-    return (3.0 * force_scale(scene) / (4.0 * k * math.sqrt(2.0 * R))) ** (2.0 / 3.0)
+    if weight(scene) <= 0.0:
+        return R
+    return (3.0 * weight(scene) / (4.0 * k * math.sqrt(2.0 * R))) ** (2.0 / 3.0)
 
 
 def physical_scales(scene, reference) -> dict[str, object]:
@@ -175,7 +185,7 @@ def physical_scales(scene, reference) -> dict[str, object]:
     the initial speed and the run's top |v1|; angular velocities V / R; forces F
     (``force_scale``); the moment F R; energies: the run's energy scale E
     (``study_measures.energy_measures``: the settle's and the drive's work, the top kinetic
-    energy); stick fraction: 1. A ratio is judged by the error its numerator carries: the
+    energy; F times the sink for a run too short to have one); stick fraction: 1. A ratio is judged by the error its numerator carries: the
     friction ratio F_T / F_N by (1 + |mu|) F / F_N, the slip ratio s / max(|v1|, |omega| h) by
     (1 + |ratio|) V / max(|v1|, |omega| h) (nothing at rest, where it is 0 / 0). "exact": 0."""
     from fenics_rolling import study_measures
@@ -187,7 +197,8 @@ def physical_scales(scene, reference) -> dict[str, object]:
              "speed": V, "angular_velocity": V / R, "force": F, "moment": F * R,
              "fraction": 1.0, "exact": 0.0}
     if "energy_residual" in ref:
-        kinds["energy"] = study_measures.energy_measures(ref)["energy_scale"]
+        energy = study_measures.energy_measures(ref)["energy_scale"]
+        kinds["energy"] = energy if energy > 0.0 else F * kinds["sink"]
     if "friction_ratio" in ref:
         with np.errstate(divide="ignore", invalid="ignore"):
             kinds["friction_ratio"] = (1.0 + np.abs(ref["friction_ratio"])) * F / np.abs(
@@ -226,7 +237,9 @@ def differences(scene, reference, other, columns=None, skip=()) -> dict[str, flo
 def assert_runs_agree(scene, reference, other, tolerance: float, columns=None,
                       skip=()) -> None:
     """Every column (or ``columns``; all but ``skip``) of ``other`` equals ``reference``'s to
-    ``tolerance`` of its physical scale (``differences``; SAME_PARTITION or OTHER_PARTITION)."""
+    ``tolerance`` of its physical scale (``differences``; SAME_PARTITION or OTHER_PARTITION).
+    With ROLLING_PRINT_DIFFERENCES=1 (and pytest -s) rank 0 prints the differences and scales,
+    to measure them on another machine."""
     worst = differences(scene, reference, other, columns, skip)
     if os.environ.get("ROLLING_PRINT_DIFFERENCES") and MPI.COMM_WORLD.rank == 0:
         scales = physical_scales(scene, series(reference))

@@ -7,10 +7,12 @@ import math
 
 import numpy as np
 import pytest
+from mpi4py import MPI
 
-from conftest import (COLUMN_KINDS, OTHER_PARTITION, SAME_PARTITION, assert_runs_agree,
-                      differences, physical_scales)
+from conftest import (COARSE, COLUMN_KINDS, OTHER_PARTITION, SAME_PARTITION, assert_runs_agree,
+                      differences, force_scale, physical_scales, weight)
 from fenics_rolling import output
+from fenics_rolling.models import create_problem
 from fenics_rolling.scene import load_scene
 
 
@@ -104,3 +106,14 @@ def test_a_ratio_is_judged_by_the_error_of_its_numerator():
     b["slip_ratio"][-1] += 1e-6
     with pytest.raises(AssertionError, match="slip_ratio"):
         assert_runs_agree(scene, a, b, SAME_PARTITION)
+
+
+def test_the_force_scale_is_newtons():
+    """The scale of the forces is the one Newton's tolerance is relative to
+    (``problem.force_scale``), from the scene's annulus instead of the discrete wheel's mass
+    (P2 on the coarse mesh: 1e-3), the weight's or the moment's."""
+    for overrides in ([], ["loads.moment=3000", "loads.axle_load=0"]):
+        scene = load_scene(None, COARSE + overrides)
+        p = create_problem(scene, MPI.COMM_WORLD)
+        assert weight(scene) == pytest.approx(p.weight, rel=1e-3)
+        assert force_scale(scene) == pytest.approx(p.force_scale, rel=1e-3)
