@@ -98,7 +98,7 @@ def pytest_configure(config):
 
 #: Same equations, same partition (a resumed run against the uninterrupted one): bitwise equal
 #: serially; on 2 ranks the order of MPI's and MUMPS' sums changes from run to run (measured up
-#: to 8e-13 of the scales below over 115 steps of stick and slip, in 4 runs); 1e-8 leaves 1e4.
+#: to 1e-12 of the scales below over 115 steps of stick and slip, in 7 runs); 1e-8 leaves 1e4.
 SAME_PARTITION = 1e-8
 #: Another partition (serial against 2 ranks), or another solver of the same residual (the
 #: condensed Newton against PETSc's): both solutions satisfy Newton's |R| <= atol =

@@ -35,7 +35,7 @@ def test_a_resumed_run_reproduces_the_uninterrupted_one(shared_tmp):
     audit, the step control and the condensed solver's cached factors are all restored, and
     exact Coulomb's stick anchors: the run is exact Coulomb's, the state that holds more than
     the arctan law's). Serially and on 2 ranks. Round-off: SAME_PARTITION, 1e-8 of each
-    column's physical scale (conftest.physical_scales); measured 0 serially, up to 8e-13 on 2
+    column's physical scale (conftest.physical_scales); measured 0 serially, up to 1e-12 on 2
     ranks, where the order of MPI's and MUMPS' sums changes from run to run."""
     law = "coulomb"
     reference = _simulation(law=law)

@@ -45,7 +45,8 @@ def test_settled_3d_wheel_carries_its_weight(kind, law):
     (the corotational one turns its frame with the best-fit 3D rotation). Under exact Coulomb
     (the return mapping onto the disc |p_t| <= kappa p_n, (x, z) anchors at every node;
     serially, for the suite's time) the same, every node of the patch within the disc to
-    round-off (1e-9 of kappa times the patch's peak pressure) and the settled patch sticking."""
+    round-off (1e-9 of kappa times the patch's peak pressure; measured 1e-13) and the settled
+    patch sticking."""
     width = 0.1
     sim = simulation(*COARSE_3D, *scaled_loads(width), "time.settle_time=0.15",
                      "loads.ramp_time=0.05", f"model.kind={kind}", f"friction.law={law}")
