@@ -185,8 +185,9 @@ def physical_scales(scene, reference) -> dict[str, object]:
     the initial speed and the run's top |v1|; angular velocities V / R; forces F
     (``force_scale``); the moment F R; energies: the run's energy scale E
     (``study_measures.energy_measures``: the settle's and the drive's work, the top kinetic
-    energy; F times the sink for a run too short to have one); stick fraction: 1. A ratio is judged by the error its numerator carries: the
-    friction ratio F_T / F_N by (1 + |mu|) F / F_N, the slip ratio s / max(|v1|, |omega| h) by
+    energy; F times the sink for a run too short to have one); stick fraction: 1. A ratio is
+    judged by the error its numerator carries: the friction ratio F_T / F_N by
+    (1 + |mu|) F / F_N, the slip ratio s / max(|v1|, |omega| h) by
     (1 + |ratio|) V / max(|v1|, |omega| h) (nothing at rest, where it is 0 / 0). "exact": 0."""
     from fenics_rolling import study_measures
     ref = series(reference)
