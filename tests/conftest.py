@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from fenics_rolling import study
+from fenics_rolling import study, study_measures
 from fenics_rolling.scene import load_scene
 from fenics_rolling.simulation import Simulation
 
@@ -189,7 +189,6 @@ def physical_scales(scene, reference) -> dict[str, object]:
     judged by the error its numerator carries: the friction ratio F_T / F_N by
     (1 + |mu|) F / F_N, the slip ratio s / max(|v1|, |omega| h) by
     (1 + |ratio|) V / max(|v1|, |omega| h) (nothing at rest, where it is 0 / 0). "exact": 0."""
-    from fenics_rolling import study_measures
     ref = series(reference)
     R, F = scene.wheel.outer_radius, force_scale(scene)
     top = float(np.nanmax(np.abs(ref["v1"]))) if "v1" in ref else 0.0
