@@ -436,6 +436,11 @@ class Steady(Section):
         validate(self)
         numbers = [key for key in STEADY_MODES if getattr(self, key) != "none"]
         if len(numbers) == 1:
+            if numbers == ["slip_ratio"] and self.speed == 0.0 and self.slip_ratio != 0.0:
+                # standing, (0 - omega h)/|omega h| is -sign(omega): only 0 is a ratio at v = 0
+                fail("steady.slip_ratio", self.slip_ratio,
+                     "at steady.speed = 0 the slip ratio is 0 (no spin) or -1/+1 (any spin); "
+                     "give steady.slip_ratio = 0, or steady.angular_velocity or steady.moment")
             return
         keys = ", ".join(f"steady.{key}" for key in STEADY_MODES)
         if not numbers:

@@ -88,6 +88,17 @@ def test_bad_values(override: str, message: str) -> None:
     assert str(info.value) == message
 
 
+def test_a_slip_ratio_standing_still_is_refused_naming_what_to_give() -> None:
+    """At v = 0 the ratio (v - omega h)/max(|v|, |omega h|) is 0 or -1/+1: no other value has
+    a state (the search for omega would walk for ever); 0 itself is the wheel at rest."""
+    with pytest.raises(SceneError) as info:
+        load_scene(None, ["steady.speed=0", "steady.slip_ratio=-0.01"])
+    assert str(info.value) == (
+        "steady.slip_ratio = -0.01: at steady.speed = 0 the slip ratio is 0 (no spin) or -1/+1 "
+        "(any spin); give steady.slip_ratio = 0, or steady.angular_velocity or steady.moment")
+    assert load_scene(None, ["steady.speed=0", "steady.slip_ratio=0"]).steady.value == 0.0
+
+
 def test_direct_construction_is_validated() -> None:
     steady = load_scene().steady
     with pytest.raises(SceneError, match=r"^steady.moment = 1.0: give exactly one of"):

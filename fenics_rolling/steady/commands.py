@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 from mpi4py import MPI
+from petsc4py import PETSc
 
 from fenics_rolling import compat, run_folder
 from fenics_rolling.runner import EXIT_BAD_INPUT, EXIT_DIVERGED, versions
@@ -88,7 +89,9 @@ def _solve(scene, out, force, progress, comm, command):
     try:
         summary = solver.solve(scene.steady)
         summary["converged"] = True
-    except (NoSteadyState, SteadyDiverged) as err:
+    except (NoSteadyState, SteadyDiverged, PETSc.Error) as err:
+        if isinstance(err, PETSc.Error):       # a factorisation that failed (a zero pivot)
+            err = f"steady: the linear solve failed (PETSc error {err.ierr})"
         _say(comm, f"fenics-rolling: {err}", sys.stderr)
         meta.update(converged=False, error=str(err))
         _write_json(folder, "steady.json", meta, comm)
@@ -142,7 +145,14 @@ def stability(scene, out: str, *, force: bool = False, progress: bool = True,
     if code:
         return code
     started = time.perf_counter()
-    modal, shares, rigid = stab.spectrum(solver, scene.steady.modes)
+    try:
+        modal, shares, rigid = stab.spectrum(solver, scene.steady.modes)
+    except (RuntimeError, PETSc.Error) as err:      # too few converged, a failed factorisation
+        message = f"stability: the eigen-solve failed: {str(err).splitlines()[0]}"
+        _say(comm, f"fenics-rolling: {message}", sys.stderr)
+        _write_json(folder, "stability.json", {"converged": False, "error": message,
+                                               "steady": meta}, comm)
+        return EXIT_DIVERGED
     rows = [{"real": e.value.real, "imag": e.value.imag, "frequency_hz": e.frequency_hz,
              "damping_ratio": e.damping_ratio, "error": e.error, "rigid_share": share}
             for e, share in zip(modal, shares)]

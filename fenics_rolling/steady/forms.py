@@ -81,7 +81,11 @@ class SteadyForms:
         Om, rho = self.omega, c.density
         e1 = ufl.unit_vector(0, gdim)
         self.u, self.velocity = u, self.speed * e1 + ut + Om * (w + D(u))
-        self.rotation_velocity = Om * (w + D(u))
+        #: the generator of the relabelling F w = w + D u (the wheel turning in place, its
+        #: deformation fixed in the frame: a symmetry of the steady problem at any Omega, 0
+        #: included) and the velocity it carries at Omega
+        self.relabelling = w + D(u)
+        self.rotation_velocity = Om * self.relabelling
         dx, ds_hub = m.dx, m.ds_hub
 
         def inertia(density, measure):

@@ -272,7 +272,9 @@ class SteadySolver:
         Illinois rule inside the bracket, which converges however steep or flat the curve."""
         R = self.scene.wheel.outer_radius
         v = float(self.forms.speed.value)
-        limit = MAX_RATE_STEP * (abs(float(self.forms.omega.value)) + abs(v) / R)
+        # standing (v = Omega = 0) the friction's own rate nu / R sets the scale of Omega
+        nu = self.scene.friction.regularisation_velocity
+        limit = MAX_RATE_STEP * (abs(float(self.forms.omega.value)) + abs(v) / R) + nu / R
         m = self.summary()
         om, f = float(self.forms.omega.value), measure(m) - target
         prev = None                      # (Omega, f) of the last state

@@ -78,8 +78,7 @@ def rigid_shares(solver, pairs) -> list[float]:
     shift = fem.Function(p.V)
     shift.x.array.reshape(-1, p.gdim)[:, 0] = 1.0
     turn = fem.Function(p.V)
-    turn.interpolate(compat.expression(solver.forms.rotation_velocity
-                                       / (solver.forms.omega + 1e-300), p.V))
+    turn.interpolate(compat.expression(solver.forms.relabelling, p.V))
     basis = [compat.petsc_vector(f) for f in (shift, turn)]
     work = M.createVecRight()
 
@@ -113,8 +112,15 @@ def spectrum(solver, modes: int, target: float | None = None):
     rigid = [e for e in pairs if abs(e.value) < RIGID_RATE]
     modal = [e for e in pairs if abs(e.value) >= RIGID_RATE and e.value.imag >= 0.0]
     modal.sort(key=lambda e: abs(e.value - sigma))
-    modal = sorted(modal[:modes], key=lambda e: -e.value.real)
-    return modal, rigid_shares(solver, modal), rigid
+    shares = rigid_shares(solver, modal)
+    # the neutral motions (two real pairs) do not count against ``modes``
+    kept, elastic = [], 0
+    for e, share in zip(modal, shares):
+        if share >= NEUTRAL_SHARE or elastic < modes:
+            kept.append((e, share))
+            elastic += share < NEUTRAL_SHARE
+    kept.sort(key=lambda pair: -pair[0].value.real)
+    return [e for e, _ in kept], [s for _, s in kept], rigid
 
 
 def verdict(modal, shares) -> dict:
