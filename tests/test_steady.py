@@ -178,6 +178,41 @@ def test_undamped_frictionless_rolling_is_conservative(undamped):
         assert abs(e.value.real) <= 1e-6 * abs(e.value)
 
 
+def test_the_damped_driven_wheel_is_stable(driven):
+    """The default wheel (Kelvin-Voigt, arctan friction) driven at 1 % slip: every elastic mode
+    decays beyond its error bar (the slowest, the bounce, at -0.85 + 55i 1/s on the 1 cm tread,
+    against a bar of 6e-4), so the verdict is "stable"; the neutral modes are reported."""
+    solver, _ = driven
+    modal, shares, _ = stability.spectrum(solver, 6)
+    result = stability.verdict(modal, shares)
+    assert result["verdict"] == "stable" and result["stable"]
+    elastic = [e for e in modal if not e.neutral]
+    assert len(elastic) == 6
+    for e in elastic:
+        assert e.status == "decaying" and e.value.real < -10.0 * e.tolerance, e.value
+    assert result["band"]["max_frequency_hz"] >= max(e.frequency_hz for e in elastic)
+
+
+def test_a_neutral_mode_growing_beyond_its_bar_is_unstable(driven):
+    """A mode in the span of the neutral motions (rigid share >= 0.99) is judged like any
+    other: the slip mode (translation and spin) under a falling friction law grows at
+    -(dF_T/ds)(1/m + h^2/I), physical (spin-up or lock-up), and once was left out of the
+    verdict whatever its Re lambda. Here the driven state's own modes with one neutral mode
+    given a growth of 10 times its bar."""
+    import dataclasses
+
+    solver, _ = driven
+    modal, shares, _ = stability.spectrum(solver, 2)
+    neutral = next(e for e in modal if e.neutral)
+    grown = dataclasses.replace(neutral, value=complex(10.0 * neutral.tolerance, neutral.value.imag))
+    others = [e for e in modal if e is not neutral]
+    result = stability.verdict([grown, *others], [grown.share, *(e.share for e in others)])
+    assert result["verdict"] == "unstable" and not result["stable"]
+    assert result["leading_eigenvalue"]["rigid_share"] >= stability.NEUTRAL_SHARE
+    assert result["leading_eigenvalue"]["status"] == "growing"
+    assert stability.verdict(modal, shares)["verdict"] == "stable"
+
+
 def test_stability_under_mpi_matches_serial(driven, tmp_path):
     """``fenics-rolling stability`` on 2 ranks gives the serial steady state and leading
     eigenvalue (to Newton's and the eigen-solver's tolerances, 1e-6), and writes its files."""

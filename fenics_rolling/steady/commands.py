@@ -6,9 +6,10 @@ scene and the timings), ``contact.csv`` (the tread facets in contact, by their m
 x - z1, y, p_n, p_t, slip, stick) and ``steady.xdmf`` (displacement, velocity in the
 ground frame, contact pressure). ``stability`` also solves the quadratic eigenproblem about the
 state and writes ``eigenvalues.csv`` (real, imag, frequency_hz, damping_ratio, error,
-rigid_share),
-``stability.json`` (stable, the leading eigenvalue; the discretised neutral modes apart,
-``stability.rigid_shares``) and ``modes.xdmf`` (the displacement part
+rigid_share, tolerance, status),
+``stability.json`` (the verdict stable / unstable / marginal, each mode's Re lambda against its
+error bar, ``steady.mode_errors``; the leading eigenvalue; the neutral modes,
+``stability.rigid_shares``; the band covered) and ``modes.xdmf`` (the displacement part
 of each mode, real and imaginary, one "time" per mode). Exit statuses as for ``run``: 2 bad
 input (a folder that is not empty without --force, a 3D scene), 3 no steady state.
 """
@@ -153,9 +154,7 @@ def stability(scene, out: str, *, force: bool = False, progress: bool = True,
         _write_json(folder, "stability.json", {"converged": False, "error": message,
                                                "steady": meta}, comm)
         return EXIT_DIVERGED
-    rows = [{"real": e.value.real, "imag": e.value.imag, "frequency_hz": e.frequency_hz,
-             "damping_ratio": e.damping_ratio, "error": e.error, "rigid_share": share}
-            for e, share in zip(modal, shares)]
+    rows = [stab.describe(e, share) for e, share in zip(modal, shares)]
     result = {**stab.verdict(modal, shares), "modes": len(modal), "rigid_eigenvalues": len(rigid),
               "target": stab.default_target(solver),
               "timings": {"eigen": time.perf_counter() - started}, "steady": meta}
@@ -164,13 +163,25 @@ def stability(scene, out: str, *, force: bool = False, progress: bool = True,
         run_folder.write_csv(folder / "eigenvalues.csv", rows, list(rows[0]) if rows else ())
     _write_modes(folder, solver, modal, comm)
     if progress:
-        lead = result["leading_eigenvalue"] or {k: float("nan") for k in (
-            "real", "imag", "frequency_hz", "damping_ratio")}
-        _say(comm, f"fenics-rolling: {'stable' if result['stable'] else 'UNSTABLE'}: leading "
-                   f"eigenvalue {lead['real']:.5g} {lead['imag']:+.5g}i 1/s "
-                   f"({lead['frequency_hz']:.4g} Hz, damping ratio {lead['damping_ratio']:.3g})"
-                   f"; {len(modal)} modes in {folder}/eigenvalues.csv")
+        _say(comm, f"fenics-rolling: {verdict_line(result)}; {len(modal)} modes in "
+                   f"{folder}/eigenvalues.csv")
     return 0
+
+
+def verdict_line(result: dict) -> str:
+    """The verdict, its leading eigenvalue with its error bar, and the band it covers."""
+    from fenics_rolling.steady.stability import NEUTRAL_SHARE
+
+    lead, band = result["leading_eigenvalue"], result["band"]
+    word = result["verdict"].upper() if result["verdict"] == "unstable" else result["verdict"]
+    if lead is None:
+        return f"{word}: no elastic mode found"
+    neutral = ", a neutral motion" if lead["rigid_share"] >= NEUTRAL_SHARE else ""
+    return (f"{word}: leading eigenvalue {lead['real']:.4g} +- {lead['tolerance']:.2g} "
+            f"{lead['imag']:+.5g}i 1/s ({lead['frequency_hz']:.4g} Hz, damping ratio "
+            f"{lead['damping_ratio']:.3g}, {lead['status']}{neutral}); "
+            f"the band 0 to {band['max_frequency_hz']:.4g} Hz covered (every eigenvalue within "
+            f"{band['radius']:.4g} 1/s of the shift {band['target']:.4g} 1/s)")
 
 
 def _write_modes(folder, solver, modal, comm) -> None:

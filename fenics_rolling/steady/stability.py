@@ -13,19 +13,24 @@ The auxiliary field Z = D u has no time derivative: its rows of M and C are zero
 infinite eigenvalues, harmless under shift-and-invert.
 
 The free wheel has zero eigenvalues: the horizontal shift and the relabelling rotation of the
-steady state (``steady.solver``). They are reported as ``rigid`` (|lambda| below
-``RIGID_RATE``) and left out of the stability verdict.
+steady state (``steady.solver``). Those at round-off are reported as ``rigid`` (|lambda|
+below ``RIGID_RATE``); the others in their span are neutral modes (``rigid_shares``), judged
+like every mode against their error bar (``mode_errors``), which for them holds the discrete
+relabelling's defect. The verdict (``verdict``) is stable, unstable or marginal, Re lambda
+against each mode's error bar, over the ``band`` that the computed modes cover.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from dolfinx import fem
 
 from fenics_rolling import compat
-from fenics_rolling.steady.eigen import quadratic_eigenpairs
+from fenics_rolling.steady import mode_errors
+from fenics_rolling.steady.eigen import EigenPair, quadratic_eigenpairs
 
 #: |lambda| below this (1/s) is a rigid-body (zero) eigenvalue of the free wheel.
 RIGID_RATE = 1e-6
@@ -102,10 +107,37 @@ def rigid_shares(solver, pairs) -> list[float]:
     return shares
 
 
+@dataclass(frozen=True)
+class Mode(EigenPair):
+    """An eigenpair of ``spectrum`` with what the verdict needs to judge it."""
+
+    share: float = 0.0
+    """Its ``rigid_shares``: at least ``NEUTRAL_SHARE`` for a neutral motion."""
+    tolerance: float = 0.0
+    """The error bar on Re lambda (1/s, ``mode_errors.error_bar``)."""
+    target: float = 0.0
+    """The real shift of the eigen-solve that found it (1/s)."""
+
+    @property
+    def neutral(self) -> bool:
+        return self.share >= NEUTRAL_SHARE
+
+    @property
+    def status(self) -> str:
+        """"growing" or "decaying" beyond the error bar, else "marginal" (an elastic mode) or
+        "neutral" (a neutral motion, as the continuum has it: Re lambda = 0)."""
+        if self.value.real > self.tolerance:
+            return "growing"
+        if self.value.real < -self.tolerance:
+            return "decaying"
+        return "neutral" if self.neutral else "marginal"
+
+
 def spectrum(solver, modes: int, target: float | None = None):
-    """The ``modes`` eigenpairs nearest the target (not counting the rigid ones), most unstable
-    first, each of a conjugate pair once (Im lambda >= 0), with their ``rigid_shares``; and
-    the rigid ones."""
+    """The ``modes`` eigenpairs nearest the target that are not neutral motions, and the
+    neutral ones among them (``rigid_shares``), most unstable first, each of a conjugate pair
+    once (Im lambda >= 0), as ``Mode``s with their shares and error bars; their shares; and the
+    rigid ones (|lambda| < ``RIGID_RATE``)."""
     K, C, M = matrices(solver)
     sigma = default_target(solver) if target is None else target
     pairs = quadratic_eigenpairs(K, C, M, nev=2 * modes + 4, target=sigma, comm=solver.comm)
@@ -117,24 +149,59 @@ def spectrum(solver, modes: int, target: float | None = None):
     kept, elastic = [], 0
     for e, share in zip(modal, shares):
         if share >= NEUTRAL_SHARE or elastic < modes:
-            kept.append((e, share))
+            q = mode_errors.coefficients(K, C, M, e)
+            bar = mode_errors.error_bar(e.value, q, share >= NEUTRAL_SHARE)
+            kept.append(Mode(e.value, e.error, e.real, e.imag, share=share, tolerance=bar,
+                             target=sigma))
             elastic += share < NEUTRAL_SHARE
-    kept.sort(key=lambda pair: -pair[0].value.real)
-    return [e for e, _ in kept], [s for _, s in kept], rigid
+    for A in (K, C, M):
+        A.destroy()
+    kept.sort(key=lambda e: -e.value.real)
+    return kept, [e.share for e in kept], rigid
+
+
+def describe(e, share: float | None = None) -> dict:
+    """One mode as stability.json and eigenvalues.csv have it."""
+    share = e.share if share is None else share
+    tolerance = getattr(e, "tolerance", mode_errors.MARGINAL_DAMPING * abs(e.value))
+    return {"real": e.value.real, "imag": e.value.imag, "frequency_hz": e.frequency_hz,
+            "damping_ratio": e.damping_ratio, "error": e.error, "rigid_share": share,
+            "tolerance": tolerance, "status": getattr(e, "status", "")}
+
+
+def band(modal) -> dict:
+    """What the verdict covers: every eigenvalue within ``radius`` of the real shift
+    ``target`` (the solve finds the nearest ones; the farthest kept mode sets the radius),
+    which on the imaginary axis is the band 0 to ``max_frequency_hz``; and the frequencies of
+    the modes found, ``frequency_range_hz``."""
+    if not modal:
+        return {"target": None, "radius": 0.0, "max_frequency_hz": 0.0,
+                "frequency_range_hz": [0.0, 0.0]}
+    sigma = getattr(modal[0], "target", 0.0)
+    radius = max(abs(e.value - sigma) for e in modal)
+    f = [e.frequency_hz for e in modal]
+    return {"target": sigma, "radius": radius,
+            "max_frequency_hz": math.sqrt(max(radius**2 - sigma**2, 0.0)) / (2.0 * math.pi),
+            "frequency_range_hz": [min(f), max(f)]}
 
 
 def verdict(modal, shares) -> dict:
-    """stable (every computed mode that is not the discretised neutral motion, share at least
-    ``NEUTRAL_SHARE`` (0.999998 measured; torsional modes that turn the tread reach 0.85), decays, see
-    ``rigid_shares``), and the leading eigenvalue (largest Re lambda) of those modes, and of
-    the neutral ones."""
-    def describe(e, share):
-        return {"real": e.value.real, "imag": e.value.imag, "frequency_hz": e.frequency_hz,
-                "damping_ratio": e.damping_ratio, "error": e.error, "rigid_share": share}
-
-    elastic = [(e, s) for e, s in zip(modal, shares) if s < NEUTRAL_SHARE]
-    neutral = [(e, s) for e, s in zip(modal, shares) if s >= NEUTRAL_SHARE]
-    out = {"stable": bool(elastic and elastic[0][0].value.real < 0.0),
-           "leading_eigenvalue": describe(*elastic[0]) if elastic else None,
-           "neutral_modes": [describe(e, s) for e, s in neutral]}
-    return out
+    """"unstable" if a mode grows beyond its error bar (a neutral motion too: a growing slip
+    mode under a falling friction law is physical), else "marginal" if an elastic mode's
+    |Re lambda| is within its bar, else "stable"; the leading eigenvalue (the growing mode of
+    largest Re lambda, else the elastic mode of largest Re lambda), the neutral modes (their
+    Re lambda and bars) and the ``band`` covered. ``stable`` is verdict == "stable"."""
+    modes = list(zip(modal, shares))
+    tolerance = {id(e): describe(e, s)["tolerance"] for e, s in modes}
+    growing = [(e, s) for e, s in modes if e.value.real > tolerance[id(e)]]
+    elastic = [(e, s) for e, s in modes if s < NEUTRAL_SHARE]
+    neutral = [(e, s) for e, s in modes if s >= NEUTRAL_SHARE]
+    if growing:
+        word, lead = "unstable", max(growing, key=lambda p: p[0].value.real)
+    else:
+        marginal = any(abs(e.value.real) <= tolerance[id(e)] for e, _ in elastic)
+        word = "marginal" if marginal else "stable"
+        lead = max(elastic, key=lambda p: p[0].value.real) if elastic else None
+    return {"verdict": word if modes else "marginal", "stable": word == "stable" and bool(elastic),
+            "leading_eigenvalue": describe(*lead) if lead else None,
+            "neutral_modes": [describe(e, s) for e, s in neutral], "band": band(modal)}
