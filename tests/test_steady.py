@@ -204,7 +204,8 @@ def test_a_neutral_mode_growing_beyond_its_bar_is_unstable(driven):
     solver, _ = driven
     modal, shares, _ = stability.spectrum(solver, 2)
     neutral = next(e for e in modal if e.neutral)
-    grown = dataclasses.replace(neutral, value=complex(10.0 * neutral.tolerance, neutral.value.imag))
+    grown = dataclasses.replace(neutral,
+                                value=complex(10.0 * neutral.tolerance, neutral.value.imag))
     others = [e for e in modal if e is not neutral]
     result = stability.verdict([grown, *others], [grown.share, *(e.share for e in others)])
     assert result["verdict"] == "unstable" and not result["stable"]

@@ -41,7 +41,8 @@ def library_noise(lines):
 
 def eigenvalues(folder):
     with open(folder / "eigenvalues.csv", newline="") as f:
-        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+        return [{k: v if k == "status" else float(v) for k, v in row.items()}
+                for row in csv.DictReader(f)]
 
 
 def test_the_default_wheel_at_rest_is_stable(tmp_path):
@@ -55,16 +56,15 @@ def test_the_default_wheel_at_rest_is_stable(tmp_path):
     assert not any("Traceback" in line for line in err) and library_noise(err) == []
     assert out[-1].startswith("fenics-rolling: stable"), out
     result = json.loads((folder / "stability.json").read_text())
-    assert result["stable"]
+    assert result["verdict"] == "stable" and result["stable"]
     for row in eigenvalues(folder):
-        if row["rigid_share"] < 0.99:
-            assert row["real"] < 0.0, row
+        assert row["real"] <= row["tolerance"], row
 
 
 def test_a_stiff_wheel_at_rest_bounces_at_the_winkler_rate(tmp_path):
-    """Frictionless and undamped at rest, a wheel 1000 times stiffer than the tyre bounces on its bedding as
-    a rigid cylinder: omega^2 = k 2a / m, 2a the contact width of the rigid cylinder under the
-    weight (the bedding's stiffness dF_N/d(sink) = k 2a; 26.76 Hz here). The wheel's own
+    """Frictionless and undamped at rest, a wheel 1000 times stiffer than the tyre bounces on
+    its bedding as a rigid cylinder: omega^2 = k 2a / m, 2a the contact width of the rigid
+    cylinder under the weight (the bedding's stiffness dF_N/d(sink) = k 2a; 26.76 Hz here). The wheel's own
     compliance in series lowers it (measured 0.6 % on the 1 cm tread at E = 5e9 Pa, 3.3 % at
     5e8): within 1.5 %, and not above. The neutral motions at rest (the shift and the wheel
     turning in place) do not count against steady.modes. (Undamped: Kelvin-Voigt on so stiff a
@@ -84,3 +84,88 @@ def test_a_stiff_wheel_at_rest_bounces_at_the_winkler_rate(tmp_path):
     rows = [r for r in eigenvalues(folder) if r["rigid_share"] < 0.99 and r["frequency_hz"] > 0]
     lowest = min(r["frequency_hz"] for r in rows)
     assert 0.985 * bounce <= lowest <= bounce, (lowest, bounce)
+
+
+def test_the_conservative_rolling_wheel_is_not_called_unstable(tmp_path):
+    """The issue's command: the frictionless, undamped wheel rolling at 1 m/s (slip ratio 0).
+    Conservative in the continuum (but for the vertical springs' tiny circulatory part), its
+    modes came out at |Re lambda| <= 2.3e-6 |lambda| (9.5e-5 at |lambda| = 164 was printed as
+    UNSTABLE): each is within its error bar (``mode_errors``), and the verdict is "marginal"
+    (or "stable"), never "unstable". The line names the band it covers."""
+    overrides = COARSE + ["mesh.tread_size=0.01", "friction.law=none",
+                          "material.retardation_time=0", "steady.speed=1", "steady.slip_ratio=0"]
+    code, out, err, folder = cli(tmp_path, "stability", overrides)
+    assert code == 0, err
+    result = json.loads((folder / "stability.json").read_text())
+    assert result["verdict"] in ("marginal", "stable")
+    assert out[-1].startswith(f"fenics-rolling: {result['verdict']}: leading eigenvalue ")
+    assert "Hz covered" in out[-1]
+    rows = eigenvalues(folder)
+    assert sum(r["rigid_share"] < 0.99 for r in rows) >= 10
+    for row in rows:
+        assert abs(row["real"]) <= row["tolerance"], row
+        assert row["status"] in ("marginal", "neutral"), row
+    # the bar is not so wide that it could hide Kelvin-Voigt damping (omega tau / 2 >= 1e-3)
+    for row in rows:
+        if row["rigid_share"] < 0.99:
+            modulus = math.hypot(row["real"], row["imag"])
+            assert row["tolerance"] <= 1e-4 * modulus, row
+
+
+#: The issue's stiff wheel (R 0.25 m, hub 0.16 m, E 60 MPa, kappa 0.6) rolling at 1 m/s.
+STIFF_WHEEL = COARSE + ["wheel.outer_radius=0.25", "wheel.hub_radius=0.16",
+                        "material.young_modulus=6e7", "friction.coefficient=0.6",
+                        "steady.speed=1"]
+
+
+def test_a_prescribed_slip_has_a_state_into_full_sliding():
+    """With the slip ratio as input the creep curve goes on through saturation: -0.03 and
+    -0.05 once ended in "no steady state: the friction is saturated". From free rolling
+    (M = 0, slip ratio 0.004 here, 73 % of the patch sticking) through partial sliding (0.003,
+    0.001) and the issue's slip ratios F_T/F_N rises monotonically, and in full sliding
+    (no facet sticks) it is the regularised law at the patch's slip, kappa (2/pi)
+    arctan(|s|/nu) with s the pressure-weighted mean slip: within 1e-4 kappa (measured 1e-5:
+    the arctan's curvature over the patch's spread of slip), which is kappa to within the
+    regularisation's own width 2 nu / (pi |s|) (4e-3 at -0.03)."""
+    from mpi4py import MPI
+
+    from fenics_rolling.steady.solver import SteadySolver
+
+    scene = load_scene(None, STIFF_WHEEL + ["steady.moment=0"])
+    solver = SteadySolver(scene, MPI.COMM_WORLD)
+    curve = [solver.solve(scene.steady)]
+    # free rolling: F_T is the rolling resistance alone (Kelvin-Voigt's; measured 1.1e-3 kappa)
+    assert abs(curve[0]["friction_ratio"]) < 1e-2 * scene.friction.coefficient
+    for ratio in (0.003, 0.001, -0.002, -0.01, -0.03, -0.05):
+        curve.append(solver.find_slip_ratio(ratio))
+        assert curve[-1]["slip_ratio"] == pytest.approx(ratio, rel=1e-3)
+    ratios = [c["friction_ratio"] for c in curve]
+    print("creep curve: slip ratio, F_T/F_N, stick fraction:",
+          [(round(c["slip_ratio"], 5), round(c["friction_ratio"], 5), round(c["stick_fraction"], 3))
+           for c in curve])
+    assert all(b > a for a, b in zip(ratios, ratios[1:])), ratios
+    kappa, nu = scene.friction.coefficient, scene.friction.regularisation_velocity
+    for state in curve[-2:]:
+        assert state["stick_fraction"] == 0.0
+        slip = abs(state["patch_slip_velocity"])
+        law = kappa * 2.0 / math.pi * math.atan(slip / nu)
+        assert state["friction_ratio"] == pytest.approx(law, abs=1e-4 * kappa)
+        assert kappa - state["friction_ratio"] <= 1.01 * 2.0 * kappa * nu / (math.pi * slip)
+
+
+def test_a_moment_is_judged_against_the_laws_largest_coefficient():
+    """No steady state for a moment only where the law's largest coefficient cannot carry it:
+    kappa_s under a Stribeck law whose static coefficient is the larger (its creep curve rises
+    to near kappa_s before it falls to kappa_k), once kappa_k."""
+    import types
+
+    from fenics_rolling.steady.solver import SteadySolver
+
+    def largest(*overrides):
+        scene = load_scene(None, STIFF_WHEEL + list(overrides))
+        return SteadySolver.max_coefficient(types.SimpleNamespace(scene=scene))
+
+    assert largest() == 0.6
+    assert largest("friction.law=stribeck-arctan", "friction.static_coefficient=0.9") == 0.9
+    assert largest("friction.law=stribeck-arctan", "friction.static_coefficient=0.4") == 0.6
+    assert largest("friction.law=none") == 0.0

@@ -82,7 +82,7 @@ def _solve(scene, out, force, progress, comm, command):
                    " 'stribeck-arctan'", sys.stderr)
         return folder, None, None, EXIT_BAD_INPUT
     started = time.perf_counter()
-    solver = SteadySolver(scene, comm)
+    solver = SteadySolver(scene, comm, progress=progress)
     setup = time.perf_counter() - started
     meta = {"command": command, "scene": scene_to_dict(scene), "versions": versions(),
             "processes": comm.size, "dofs": compat.global_dofs(solver.forms.W),
@@ -146,6 +146,9 @@ def stability(scene, out: str, *, force: bool = False, progress: bool = True,
     if code:
         return code
     started = time.perf_counter()
+    if progress:
+        _say(comm, f"fenics-rolling: stability: the {scene.steady.modes} modes nearest the slow "
+                   "end of the spectrum (SLEPc, shift-and-invert) ...")
     try:
         modal, shares, rigid = stab.spectrum(solver, scene.steady.modes)
     except (RuntimeError, PETSc.Error) as err:      # too few converged, a failed factorisation

@@ -9,7 +9,8 @@ node is zero (the axle stays at the frame's origin, and the hub's mean rotation 
 and M are their multipliers. So with the slip as input (v and Omega given) F_Z and M are
 outputs: F_Z = -F_T is the axle force a steady state needs, M the moment that drives it. With
 the moment or the slip ratio as input, Omega is found by a bracketed search on M(Omega) or on
-the ratio (``_secant``); a moment that saturates the friction has no steady state.
+the ratio (``_secant``). A slip ratio always has a state, into full sliding; a moment above
+what the law's largest coefficient can transmit (``max_coefficient``) has none.
 
 The tolerance is ``TOLERANCE_FACTOR`` times a time step's: in the stick zone p_t follows
 s / nu with s ~ 1e-4 of the speed, so a residual at the transient's tolerance left F_T uncertain
@@ -28,6 +29,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
+import time
 
 import numpy as np
 from dolfinx import fem
@@ -36,7 +39,7 @@ from petsc4py import PETSc
 
 from fenics_rolling import compat, geometry
 from fenics_rolling.physics.contact import rigid_winkler_half_width, stick_velocity
-from fenics_rolling.physics.friction import EXACT
+from fenics_rolling.physics.friction import EXACT, VELOCITY_DEPENDENT
 from fenics_rolling.steady.forms import SteadyForms
 
 #: Load factors of the static solve that starts every continuation (Omega = v = 0).
@@ -47,6 +50,8 @@ MAX_RATE_STEP = 0.02
 SATURATED = 0.995
 #: Newton's residual tolerance is this times solver.force_tolerance times the weight.
 TOLERANCE_FACTOR = 1e-3
+#: With progress on, a line at most this often (s of wall time) during the Newton iterations.
+PROGRESS_INTERVAL = 3.0
 
 
 class SteadyDiverged(RuntimeError):
@@ -60,8 +65,14 @@ class NoSteadyState(RuntimeError):
 class SteadySolver:
     """Steady rolling states of one scene (2D), reached by continuation from the static one."""
 
-    def __init__(self, scene, comm: MPI.Comm = MPI.COMM_WORLD):
+    def __init__(self, scene, comm: MPI.Comm = MPI.COMM_WORLD, progress: bool = False):
         from fenics_rolling.models import create_problem
+
+        #: progress lines on rank 0 (stage, Omega, v, Newton iteration, |R|) every few seconds
+        self.progress = progress and comm.rank == 0
+        self.stage = "static"
+        self.search = ""       # what the search for Omega looks for, in the progress lines
+        self._said = time.perf_counter()
 
         if scene.mesh.dim != 2:
             raise ValueError("mesh.dim = 3: the steady solver is 2D only (plane strain)")
@@ -161,6 +172,7 @@ class SteadySolver:
         maxit = self.scene.solver.max_iterations
         y, Y_f, Y_m, dx = (self.b.duplicate() for _ in range(4))
         for it in range(maxit + 1):
+            self._say_progress(it, norm)
             if norm <= self.tolerance:
                 self.iterations += it
                 return it
@@ -197,6 +209,16 @@ class SteadySolver:
                              f"v = {float(self.forms.speed.value):.6g} m/s (|R| = {norm:.3g}, "
                              f"tolerance {self.tolerance:.3g})")
 
+    def _say_progress(self, iteration: int, norm: float) -> None:
+        now = time.perf_counter()
+        if not self.progress or now - self._said < PROGRESS_INTERVAL:
+            return
+        self._said = now
+        omega, speed = -float(self.forms.omega.value) + 0.0, float(self.forms.speed.value)
+        print(f"fenics-rolling: steady: {self.stage}: omega = {omega:.6g} rad/s, v = {speed:.4g}"
+              f" m/s, Newton iteration {iteration} ({self.iterations} so far), |R| = {norm:.3g}"
+              f" (tolerance {self.tolerance:.3g})", file=sys.stdout, flush=True)
+
     # -- continuation ----------------------------------------------------------------------------
     def static(self) -> None:
         """The wheel at rest on the bedding under its weight and F_G (Omega = v = 0), from a
@@ -208,6 +230,7 @@ class SteadySolver:
         u[:] = 0.0
         V0, dofs = self.forms.W.sub(0).sub(1).collapse()
         for factor in LOAD_STEPS:
+            self.stage = f"static, load factor {factor:g}"
             if self.forms.x.x.array.any():
                 self.newton(factor)
                 continue
@@ -233,6 +256,8 @@ class SteadySolver:
         s, step = 0.0, 1.0 / steps
         while s < 1.0 - 1e-12:
             t = min(1.0, s + step)
+            self.stage = (f"{self.search}continuation to omega = {-omega:.6g} rad/s, "
+                          f"v = {speed:.4g} m/s, {t:.0%} of the way")
             self.forms.omega.value = om0 + t * (omega - om0)
             self.forms.speed.value = v0 + t * (speed - v0)
             try:
@@ -250,6 +275,7 @@ class SteadySolver:
         """The state that the scene's ``[steady]`` section asks for, from the static one:
         Omega given (``angular_velocity``), or found by a secant on the slip ratio
         (``slip_ratio``) or on the moment (``moment``); returns ``summary()``."""
+        self.search = ""
         self.static()
         v, steps = steady.speed, steady.continuation_steps
         height = self.summary()["centre_height"]
@@ -261,11 +287,37 @@ class SteadySolver:
         omega = (v / (1.0 + ratio) if ratio < 0.0 else v * (1.0 - ratio)) / height
         self.at(-omega, v, steps)
         if steady.mode == "slip_ratio":
-            return self._secant(lambda m: m["slip_ratio"], ratio, 1e-6 + 1e-4 * abs(ratio))
-        scale = self.problem.weight * self.scene.wheel.outer_radius
-        return self._secant(lambda m: m["moment"], steady.value, 1e-6 * scale)
+            return self.find_slip_ratio(ratio)
+        return self.find_moment(steady.value)
 
-    def _secant(self, measure, target: float, tolerance: float, max_steps: int = 40) -> dict:
+    def find_slip_ratio(self, ratio: float) -> dict:
+        """The state of the given slip ratio at the current v, Omega found from the current
+        state; returns ``summary()``. A prescribed slip always has a steady state, through
+        saturation into full sliding (F_T = kappa(s) F_N, the moment follows): no saturation
+        test here."""
+        return self._secant(lambda m: m["slip_ratio"], ratio, 1e-6 + 1e-4 * abs(ratio),
+                            saturates=False, name="slip ratio")
+
+    def find_moment(self, moment: float) -> dict:
+        """The state of the given axle moment at the current v, Omega found from the current
+        state; returns ``summary()``, or NoSteadyState where the friction saturates short of
+        it (``max_coefficient``)."""
+        scale = self.problem.weight * self.scene.wheel.outer_radius
+        return self._secant(lambda m: m["moment"], moment, 1e-6 * scale, name="moment")
+
+    def max_coefficient(self) -> float:
+        """The largest friction coefficient of the law: kappa, or max(kappa_k, kappa_s) for the
+        Stribeck laws (on the rising branch, kappa_s > kappa_k, a moment above kappa_k F_N h
+        but below kappa_s F_N h has a state); 0 without friction."""
+        f = self.scene.friction
+        if f.law == "none":
+            return 0.0
+        if f.law in VELOCITY_DEPENDENT:
+            return max(f.coefficient, f.static_coefficient)
+        return f.coefficient
+
+    def _secant(self, measure, target: float, tolerance: float, max_steps: int = 40,
+                saturates: bool = True, name: str = "target") -> dict:
         """Omega such that ``measure(summary())`` = target, from the current state: steps of
         at most ``MAX_RATE_STEP`` (|Omega| + v/R) (a secant, or doubling probes while the
         measure is flat) until the target is bracketed, then false position with the
@@ -280,8 +332,11 @@ class SteadySolver:
         prev = None                      # (Omega, f) of the last state
         bracket = None                   # [(Omega, f), (Omega, f)] with f of both signs
         probe = 1e-3 * limit
-        for _ in range(max_steps):
+        for step in range(max_steps):
+            self.search = (f"search for the {name} {target:.6g} (step {step + 1}, now "
+                           f"{f + target:.6g}): ")
             if abs(f) <= tolerance:
+                self.search = ""
                 return m
             if bracket is not None:
                 (a, fa), (b, fb) = bracket
@@ -300,9 +355,9 @@ class SteadySolver:
             self.at(om, v)
             m = self.summary()
             f = measure(m) - target
-            kappa = self.scene.friction.coefficient
-            if bracket is None and abs(m["friction_ratio"]) > SATURATED * kappa \
-                    and abs(f) >= abs(prev[1]) * (1.0 - 1e-3):
+            kappa = self.max_coefficient()
+            if saturates and bracket is None and abs(m["friction_ratio"]) > SATURATED * kappa \
+                    and f * prev[1] > 0.0 and abs(f) >= abs(prev[1]) * (1.0 - 1e-3):
                 raise NoSteadyState(
                     f"steady: no steady state: the friction is saturated (F_T/F_N = "
                     f"{m['friction_ratio']:.4f}, kappa = {kappa:g}) at {f + target:.6g}, short of"
