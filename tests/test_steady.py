@@ -332,3 +332,42 @@ def test_an_exact_friction_law_is_refused_with_one_line(tmp_path, capsys, law):
                        "friction law of the slip velocity alone (the exact laws carry a stick "
                        "history that a steady state has no time for); use 'arctan' or "
                        "'stribeck-arctan'"]
+
+
+def test_the_slip_mode_under_a_falling_law_grows_at_the_creep_slope():
+    """A stiff wheel sliding (no facet sticks) under a falling Stribeck law: the slip mode, the
+    wheel's translation and spin (rigid share 1), obeys m dv/dt = -dF_T, I dOmega/dt = h dF_T
+    with dF_T = (dF_T/ds) ds, so it grows at lambda = (dF_T/ds)(1/m + h^2/I), with dF_T/ds the
+    creep curve's slope from two steady states about it (central difference: F_T here is the
+    force on the wheel, s = v - Omega h; a falling law makes the slope positive). Measured
+    29.62 1/s from the eigen-solve against 29.18 (1.5 %); within 3 % (the tread's compliance
+    in series, the patch's slip not quite the rigid one, the slope's O(ds^2)). It is judged, growing
+    beyond its bar: the verdict is "unstable", led by a neutral motion."""
+    overrides = STEADY[:1] + ["mesh.tread_size=0.02", "output.probes=[]", "output.fields=false",
+                              "wheel.outer_radius=0.25", "wheel.hub_radius=0.16",
+                              "material.young_modulus=6e7", "friction.coefficient=0.6",
+                              "friction.law=stribeck-arctan", "friction.static_coefficient=0.7",
+                              "friction.stribeck_velocity=0.2", "steady.speed=1",
+                              "steady.slip_ratio=-0.0475"]
+    scene = load_scene(None, overrides)
+    solver = SteadySolver(scene, MPI.COMM_WORLD)
+    low = solver.solve(scene.steady)
+    high = solver.find_slip_ratio(-0.0525)
+    state = solver.find_slip_ratio(-0.05)
+    assert state["stick_fraction"] == 0.0
+    slope = ((high["tangential_force"] - low["tangential_force"])
+             / (high["slip_velocity"] - low["slip_velocity"]))
+    w = scene.wheel
+    mass = solver.problem.wheel_mass
+    inertia = 0.5 * mass * (w.outer_radius**2 + w.hub_radius**2)
+    h = state["centre_height"]
+    expected = slope * (1.0 / mass + h * h / inertia)
+    assert expected > 10.0
+    modal, shares, _ = stability.spectrum(solver, 4)
+    slip = max((e for e in modal if e.neutral), key=lambda e: e.value.real)
+    print(f"slip mode {slip.value:.4g} (bar {slip.tolerance:.2g}) against {expected:.4g} 1/s")
+    assert slip.value.imag == 0.0 and slip.value.real == pytest.approx(expected, rel=0.03)
+    assert slip.status == "growing"
+    result = stability.verdict(modal, shares)
+    assert result["verdict"] == "unstable"
+    assert result["leading_eigenvalue"]["real"] == pytest.approx(slip.value.real)

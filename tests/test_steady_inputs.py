@@ -91,9 +91,11 @@ def test_the_conservative_rolling_wheel_is_not_called_unstable(tmp_path):
     Conservative in the continuum (but for the vertical springs' tiny circulatory part), its
     modes came out at |Re lambda| <= 2.3e-6 |lambda| (9.5e-5 at |lambda| = 164 was printed as
     UNSTABLE): each is within its error bar (``mode_errors``), and the verdict is "marginal"
-    (or "stable"), never "unstable". The line names the band it covers."""
-    overrides = COARSE + ["mesh.tread_size=0.01", "friction.law=none",
-                          "material.retardation_time=0", "steady.speed=1", "steady.slip_ratio=0"]
+    (or "stable"), never "unstable". On the default mesh (the issue's command) the discrete
+    relabelling is a real pair +-1.78 1/s, all of it the neutral motion's defect: within its
+    bar too. The line names the band it covers."""
+    overrides = ["friction.law=none", "material.retardation_time=0", "steady.speed=1",
+                 "steady.slip_ratio=0", "output.probes=[]", "output.fields=false"]
     code, out, err, folder = cli(tmp_path, "stability", overrides)
     assert code == 0, err
     result = json.loads((folder / "stability.json").read_text())

@@ -3,7 +3,7 @@ its Re lambda, against which ``stability.verdict`` tells growth from decay.
 
 For an eigenpair (lambda, x) of P(lambda) = lambda^2 M + lambda C + K (``steady.eigen``) the
 modal coefficients m = x^H M x, c = x^H C x, k = x^H K x satisfy m lambda^2 + c lambda + k = 0
-(x^H P(lambda) x = 0). The bar is the largest of three errors:
+(x^H P(lambda) x = 0). The bar is the larger of the errors 1 and 2, plus 3 for a neutral mode:
 
 1. **The eigen-solve.** A residual r = P(lambda) x moves lambda by |y^H r| / |y^H P'(lambda) x|
    to first order (y the left eigenvector, P' = 2 lambda M + C). With y = x, which is exact for
@@ -26,8 +26,9 @@ modal coefficients m = x^H M x, c = x^H C x, k = x^H K x satisfy m lambda^2 + c 
    in the limit, lambda = 0 or -c/m (-c/m is the slip mode's rate, physical: under a falling
    friction law it grows). On the mesh the relabelling is not exactly free (the annulus is not
    rotationally invariant), k != 0 splits the double zero into a pair +-sqrt(-k/m) that falls
-   with h (1.78 1/s on the default coarse mesh). The bar is |lambda - mu_0|, mu_0 the root of
-   m mu^2 + c mu = 0 nearest lambda: the part of lambda that the defect k makes.
+   with h (a real pair +-1.78 1/s on the default mesh, +-2.7i 1/s on a 2 cm tread). The bar
+   adds |lambda - mu_0|, mu_0 the root of m mu^2 + c mu = 0 nearest lambda: the part of lambda
+   that the defect k makes.
 """
 
 from __future__ import annotations
@@ -93,10 +94,13 @@ def neutral_defect(lam: complex, q: ModalCoefficients) -> float:
 
 
 def error_bar(lam: complex, q: ModalCoefficients, neutral: bool) -> float:
-    """The tolerance on Re lambda of one mode: the largest of items 1 to 3 (1/s). A neutral
+    """The tolerance on Re lambda of one mode: the larger of items 1 and 2, plus item 3 for a
+    neutral mode (1/s). A neutral
     mode is a perturbed double zero, where a residual moves lambda by its square root, not to
     first order: sqrt(|x| |r| / |m|) stands for item 1 there."""
     if not neutral:
         return max(solve_error(lam, q), MARGINAL_DAMPING * abs(lam))
     solve = math.sqrt(math.sqrt(q.norm2) * q.residual / abs(q.m)) if q.m != 0 else math.inf
-    return max(solve, MARGINAL_DAMPING * abs(lam), neutral_defect(lam, q))
+    # the defect adds to the others: a real pair +-sqrt(-k/m) made by the defect alone has
+    # |lambda - mu_0| = |lambda| to round-off, and must not come out growing by that round-off
+    return max(solve, MARGINAL_DAMPING * abs(lam)) + neutral_defect(lam, q)
