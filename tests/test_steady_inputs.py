@@ -171,3 +171,34 @@ def test_a_moment_is_judged_against_the_laws_largest_coefficient():
     assert largest("friction.law=stribeck-arctan", "friction.static_coefficient=0.9") == 0.9
     assert largest("friction.law=stribeck-arctan", "friction.static_coefficient=0.4") == 0.6
     assert largest("friction.law=none") == 0.0
+
+
+def test_progress_lines_name_the_stage_the_iteration_and_the_residual(monkeypatch, capsys):
+    """With progress on, the Newton iterations say where they are (at most every
+    ``PROGRESS_INTERVAL`` seconds; here every iteration): the stage (the static solve's load
+    factor, a continuation's target, the search's target), omega, v, the iteration and |R|
+    against the tolerance; without it, nothing."""
+    from mpi4py import MPI
+
+    from fenics_rolling.steady import solver as steady_solver
+
+    monkeypatch.setattr(steady_solver, "PROGRESS_INTERVAL", 0.0)
+    scene = load_scene(None, COARSE)
+    solver = steady_solver.SteadySolver(scene, MPI.COMM_WORLD, progress=True)
+    solver.static()
+    solver.at(-1.0, 0.3, 1)
+    lines = capsys.readouterr().out.splitlines()
+    if MPI.COMM_WORLD.rank != 0:
+        assert lines == []
+        return
+    static = [line for line in lines if "static, load factor" in line]
+    assert {line.split("load factor ")[1].split(":")[0] for line in static} == {"0.25", "0.5",
+                                                                                "1"}
+    assert any("continuation to omega = 1 rad/s, v = 0.3 m/s, 100% of the way" in line
+               for line in lines)
+    for line in lines:
+        assert line.startswith("fenics-rolling: steady: ") and "Newton iteration" in line
+        assert "|R| = " in line and "(tolerance " in line
+    quiet = steady_solver.SteadySolver(scene, MPI.COMM_WORLD)
+    quiet.static()
+    assert capsys.readouterr().out == ""
