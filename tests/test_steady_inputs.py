@@ -66,9 +66,10 @@ def test_a_stiff_wheel_at_rest_bounces_at_the_winkler_rate(tmp_path):
     its bedding as a rigid cylinder: omega^2 = k 2a / m, 2a the contact width of the rigid
     cylinder under the weight (the bedding's stiffness dF_N/d(sink) = k 2a; 26.76 Hz here).
     The wheel's own compliance in series lowers it (measured 0.6 % on the 1 cm tread at
-    E = 5e9 Pa, 3.3 % at 5e8): within 1.5 %, and not above. The neutral motions at rest (the shift and the wheel
-    turning in place) do not count against steady.modes. (Undamped: Kelvin-Voigt on so stiff a
-    wheel puts real eigenvalues at -1/tau near the target and the eigen-solve took 90 s.)"""
+    E = 5e9 Pa, 3.3 % at 5e8): within 1.5 %, and not above. The neutral motions at rest (the
+    shift and the wheel turning in place) do not count against steady.modes. (Undamped:
+    Kelvin-Voigt on so stiff a wheel puts real eigenvalues at -1/tau near the target and the
+    eigen-solve took 90 s.)"""
     overrides = COARSE + AT_REST + ["mesh.tread_size=0.01", "friction.law=none",
                                     "material.young_modulus=5e9", "material.retardation_time=0",
                                     "steady.modes=2"]
