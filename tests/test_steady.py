@@ -178,6 +178,42 @@ def test_undamped_frictionless_rolling_is_conservative(undamped):
         assert abs(e.value.real) <= 1e-6 * abs(e.value)
 
 
+def test_the_damped_driven_wheel_is_stable(driven):
+    """The default wheel (Kelvin-Voigt, arctan friction) driven at 1 % slip: every elastic mode
+    decays beyond its error bar (the slowest, the bounce, at -0.85 + 55i 1/s on the 1 cm tread,
+    against a bar of 6e-4), so the verdict is "stable"; the neutral modes are reported."""
+    solver, _ = driven
+    modal, shares, _ = stability.spectrum(solver, 6)
+    result = stability.verdict(modal, shares)
+    assert result["verdict"] == "stable" and result["stable"]
+    elastic = [e for e in modal if not e.neutral]
+    assert len(elastic) == 6
+    for e in elastic:
+        assert e.status == "decaying" and e.value.real < -10.0 * e.tolerance, e.value
+    assert result["band"]["max_frequency_hz"] >= max(e.frequency_hz for e in elastic)
+
+
+def test_a_neutral_mode_growing_beyond_its_bar_is_unstable(driven):
+    """A mode in the span of the neutral motions (rigid share >= 0.99) is judged like any
+    other: the slip mode (translation and spin) under a falling friction law grows at
+    -(dF_T/ds)(1/m + h^2/I), physical (spin-up or lock-up), and once was left out of the
+    verdict whatever its Re lambda. Here the driven state's own modes with one neutral mode
+    given a growth of 10 times its bar."""
+    import dataclasses
+
+    solver, _ = driven
+    modal, shares, _ = stability.spectrum(solver, 2)
+    neutral = next(e for e in modal if e.neutral)
+    grown = dataclasses.replace(neutral,
+                                value=complex(10.0 * neutral.tolerance, neutral.value.imag))
+    others = [e for e in modal if e is not neutral]
+    result = stability.verdict([grown, *others], [grown.share, *(e.share for e in others)])
+    assert result["verdict"] == "unstable" and not result["stable"]
+    assert result["leading_eigenvalue"]["rigid_share"] >= stability.NEUTRAL_SHARE
+    assert result["leading_eigenvalue"]["status"] == "growing"
+    assert stability.verdict(modal, shares)["verdict"] == "stable"
+
+
 def test_stability_under_mpi_matches_serial(driven, tmp_path):
     """``fenics-rolling stability`` on 2 ranks gives the serial steady state and leading
     eigenvalue (to Newton's and the eigen-solver's tolerances: 1e-6 of the forces' and slips'
@@ -304,3 +340,42 @@ def test_an_exact_friction_law_is_refused_with_one_line(tmp_path, capsys, law):
                        "friction law of the slip velocity alone (the exact laws carry a stick "
                        "history that a steady state has no time for); use 'arctan' or "
                        "'stribeck-arctan'"]
+
+
+def test_the_slip_mode_under_a_falling_law_grows_at_the_creep_slope():
+    """A stiff wheel sliding (no facet sticks) under a falling Stribeck law: the slip mode, the
+    wheel's translation and spin (rigid share 1), obeys m dv/dt = -dF_T, I dOmega/dt = h dF_T
+    with dF_T = (dF_T/ds) ds, so it grows at lambda = (dF_T/ds)(1/m + h^2/I), with dF_T/ds the
+    creep curve's slope from two steady states about it (central difference: F_T here is the
+    force on the wheel, s = v - Omega h; a falling law makes the slope positive). Measured
+    29.62 1/s from the eigen-solve against 29.18 (1.5 %); within 3 % (the tread's compliance
+    in series, the patch's slip not quite the rigid one, the slope's O(ds^2)). It is judged, growing
+    beyond its bar: the verdict is "unstable", led by a neutral motion."""
+    overrides = STEADY[:1] + ["mesh.tread_size=0.02", "output.probes=[]", "output.fields=false",
+                              "wheel.outer_radius=0.25", "wheel.hub_radius=0.16",
+                              "material.young_modulus=6e7", "friction.coefficient=0.6",
+                              "friction.law=stribeck-arctan", "friction.static_coefficient=0.7",
+                              "friction.stribeck_velocity=0.2", "steady.speed=1",
+                              "steady.slip_ratio=-0.0475"]
+    scene = load_scene(None, overrides)
+    solver = SteadySolver(scene, MPI.COMM_WORLD)
+    low = solver.solve(scene.steady)
+    high = solver.find_slip_ratio(-0.0525)
+    state = solver.find_slip_ratio(-0.05)
+    assert state["stick_fraction"] == 0.0
+    slope = ((high["tangential_force"] - low["tangential_force"])
+             / (high["slip_velocity"] - low["slip_velocity"]))
+    w = scene.wheel
+    mass = solver.problem.wheel_mass
+    inertia = 0.5 * mass * (w.outer_radius**2 + w.hub_radius**2)
+    h = state["centre_height"]
+    expected = slope * (1.0 / mass + h * h / inertia)
+    assert expected > 10.0
+    modal, shares, _ = stability.spectrum(solver, 4)
+    slip = max((e for e in modal if e.neutral), key=lambda e: e.value.real)
+    print(f"slip mode {slip.value:.4g} (bar {slip.tolerance:.2g}) against {expected:.4g} 1/s")
+    assert slip.value.imag == 0.0 and slip.value.real == pytest.approx(expected, rel=0.03)
+    assert slip.status == "growing"
+    result = stability.verdict(modal, shares)
+    assert result["verdict"] == "unstable"
+    assert result["leading_eigenvalue"]["real"] == pytest.approx(slip.value.real)
