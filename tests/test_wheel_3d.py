@@ -63,8 +63,10 @@ def test_settled_3d_wheel_carries_its_weight(kind, law):
     assert 1e-3 < sc.reference_centre[1] - row["z2"] < 2e-2
     # exact Coulomb holds where the patch stuck as it landed: the mesh's asymmetry (the
     # lateral force above) shifts the tyre by a few tens of micrometres first (measured 1.8e-5
-    # m), which the arctan law's creep takes back
-    assert abs(row["z3"]) < (1e-6 if law == "arctan" else 1e-4)
+    # m), which the arctan law's creep takes back, to below 1e-5 m (3e-5 R). Measured: under
+    # 1e-6 m on gmsh 4.8's mesh (Debian 12), 4e-6 to 5.2e-6 m on gmsh 4.13's (Debian 13: another
+    # unstructured mesh of the same sizes, another asymmetry)
+    assert abs(row["z3"]) < (1e-5 if law == "arctan" else 1e-4)
     rows = sim.problem.patch_rows()        # rank 0 gathers (collective)
     if law == "coulomb" and rows is not None:
         # the disc's bound to round-off on the patch's peak pressure (an edge node's own p_n

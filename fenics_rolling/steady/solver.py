@@ -440,7 +440,7 @@ class SteadySolver:
         reference = max(abs(velocity[0]), abs(omega * height))
         F_N, F_T, contact = m["normal_force"], m["tangential_force"], m["contact_length"]
         Om = float(self.forms.omega.value)
-        return {
+        measures = {
             "speed": speed, "angular_velocity": -Om, "rigid_body_angular_velocity": omega,
             "centre_height": height, "slip_velocity": slip,
             "slip_ratio": slip / reference if reference > 1e-12 else 0.0,
@@ -454,3 +454,5 @@ class SteadySolver:
                                  "upwind_power", "bedding_power")},
             "newton_iterations": self.iterations,
         }
+        # Python numbers: they go into --set values and JSON (numpy 2's repr names its type)
+        return {k: v if isinstance(v, int) else float(v) for k, v in measures.items()}
