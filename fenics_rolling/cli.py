@@ -52,6 +52,8 @@ def _parser() -> argparse.ArgumentParser:
                      help="override one scene value (repeatable)")
     run.add_argument("--force", action="store_true", help="overwrite an existing output folder")
     run.add_argument("--quiet", action="store_true", help="no progress lines")
+    run.add_argument("--verbose", action="store_true",
+                     help="also the libraries' own messages (the JIT compiler's commands)")
     run.add_argument("--resume", metavar="DIR", default=None,
                      help="continue the run in DIR from its checkpoint, in place (--set may "
                           "change time.drive_time, time.dt, solver and output keys)")
@@ -66,6 +68,8 @@ def _parser() -> argparse.ArgumentParser:
         steady.add_argument("--force", action="store_true",
                             help="overwrite an existing output folder")
         steady.add_argument("--quiet", action="store_true", help="no progress lines")
+        steady.add_argument("--verbose", action="store_true",
+                            help="also the libraries' own messages (the JIT compiler's commands)")
     check = sub.add_parser("check", help="validate a scene and print it resolved")
     check.add_argument("scene", nargs="?", help="scene TOML file")
     check.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
@@ -157,6 +161,19 @@ def _plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _quiet_libraries() -> None:
+    """Only warnings from the libraries' loggers: FFCx installs a root handler
+    (``logging.basicConfig``) and setuptools, which builds each JIT-compiled form, turns the
+    root logger to INFO, so a cold cache printed every compiler command (128 lines for the
+    default scene). The handlers keep their WARNING threshold whatever the logger's level."""
+    import logging
+
+    import ffcx  # noqa: F401  (its root handler, to be quietened)
+
+    for handler in logging.getLogger().handlers:
+        handler.setLevel(logging.WARNING)
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["advise"]:           # its own command line; it runs scenes as processes
@@ -192,6 +209,8 @@ def main(argv: list[str] | None = None) -> int:
 
         _say(scene_to_toml(scene).rstrip())
         return 0
+    if not args.verbose:
+        _quiet_libraries()
     import petsc4py
 
     petsc4py.init([sys.argv[0]] + petsc_args)

@@ -130,6 +130,9 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
     code = 0
     try:
         profile = profiling.Profile(comm)
+        if progress:
+            _say(comm, "fenics-rolling: meshing and compiling the forms (once per scene; with "
+                       "an empty JIT cache this takes 10 to 30 s)")
         problem = models.create_problem(scene, comm)
         if resume_from is not None:
             checkpoint.check(resume_from[0], scene, problem.num_dofs, folder)
