@@ -11,7 +11,8 @@ file renamed), so a hard kill leaves the previous one readable. It holds:
   kind, the time-series rows so far, the energy audit's sums and the unwrapped angle;
 - the condensed solver's cache of factorised tangents (their coefficients, in cache order), so
   that the resumed run factorises what the uninterrupted one would have reused;
-- how many lines each CSV file held, and the scene and the dofs it belongs to.
+- how many lines each CSV file held, the closed field parts (``field_parts``: every field up
+  to the checkpoint is in them), and the scene and the dofs it belongs to.
 
 The fields are stored node by node with the nodes' coordinates, and ``restore`` finds each local
 node of the new run's mesh by its coordinates (a k-d tree, to 1e-9 of the wheel's radius): the
@@ -63,10 +64,13 @@ def _nodes(problem) -> np.ndarray:
 
 
 class Checkpointer:
-    """Writes the checkpoints of one run into ``folder`` (rank 0 writes, all ranks gather)."""
+    """Writes the checkpoints of one run into ``folder`` (rank 0 writes, all ranks gather).
+    ``on_write(sim)``: called (on every rank) after each checkpoint is in place; the runner
+    records it in run.json."""
 
-    def __init__(self, folder, comm, every: int):
+    def __init__(self, folder, comm, every: int, on_write=None):
         self.folder, self.comm, self.every = pathlib.Path(folder), comm, every
+        self.on_write = on_write
         self.written = 0
 
     def step(self, sim) -> None:
@@ -75,7 +79,10 @@ class Checkpointer:
             self.write(sim)
 
     def write(self, sim) -> None:
-        """Write the state of ``sim`` (collective)."""
+        """Write the state of ``sim`` (collective): first close the open field part, so that
+        the checkpoint holds every field part up to it (``field_parts``). A full device leaves
+        the previous checkpoint and raises ``output.DiskFull`` on every rank."""
+        sim.recorder.seal()
         p = sim.problem
         owned = p.V.dofmap.index_map.size_local
         bs = p.V.dofmap.index_map_bs
@@ -87,9 +94,20 @@ class Checkpointer:
             for i, name in enumerate(FIELDS):
                 arrays[name] = np.concatenate([values[i] for _, values in parts])
             tmp = self.folder / (FILE + ".tmp.npz")
-            np.savez(tmp, state=np.array(json.dumps(state)), **arrays)
-            tmp.replace(self.folder / FILE)
+
+            def save():
+                np.savez(tmp, state=np.array(json.dumps(state)), **arrays)
+                tmp.replace(self.folder / FILE)
+
+            if sim.recorder.output is None:
+                save()
+            else:
+                sim.recorder.output.guard(self.folder / FILE, save, tmp)
+        if sim.recorder.output is not None:
+            sim.recorder.output.agree()
         self.written += 1
+        if self.on_write is not None:
+            self.on_write(sim)
 
 
 def sim_state(sim) -> dict:
@@ -118,6 +136,7 @@ def sim_state(sim) -> dict:
         "factorisations": getattr(solver, "factorisations", 0),
         "fallbacks": getattr(solver, "fallbacks", 0),
         "lines": sim.recorder.lines(),
+        "field_parts": sim.recorder.field_parts(),
         "recorder": sim.recorder.state(),
         "resumes": getattr(sim, "resumes", []),
     }

@@ -1,25 +1,31 @@
-"""Run outputs: timeseries.csv, probes.csv, patch.csv, fields.xdmf (+ .h5) and run.json.
+"""Run outputs: timeseries.csv, probes.csv, patch.csv, the fields (``field_parts``), run.json.
 
 ``RunOutput`` writes the files of one run, ``Recorder`` decides what goes into them per step
 (and prints the progress), ``ProbeSet`` evaluates the probe points; ``run_folder`` reads a run
 back.
 
 Rank 0 writes the CSV files and run.json, flushing every row, so a run that stops early leaves
-readable files; XDMF writes are collective. ``RunOutput.close`` is safe to call more than once
-and is called on every exit path (completed, diverged, interrupted).
+readable files; XDMF writes are collective, in parts closed at every checkpoint
+(``field_parts``), so that a hard kill leaves the fields up to the last checkpoint readable. A
+full device stops the run (``DiskFull``) with its files readable and no temporary files left.
+``RunOutput.close`` is safe to call more than once and is called on every exit path
+(completed, diverged, interrupted, disk full).
 """
 
 from __future__ import annotations
 
 import csv
+import errno
 import json
 import math
+import os
 import pathlib
+import shutil
 
 import numpy as np
 from mpi4py import MPI
 
-from fenics_rolling import compat, profiling
+from fenics_rolling import compat, field_parts, profiling
 
 #: Columns of timeseries.csv, in order (units in the README).
 TIMESERIES_COLUMNS = (
@@ -128,95 +134,175 @@ class ProbeSet:
         return result
 
 
+class DiskFull(OSError):
+    """No space left on the device (or quota) while writing ``path``; raised on every rank at
+    the same point of the run (``RunOutput.agree``)."""
+
+    def __init__(self, path):
+        super().__init__(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+        self.path = str(path)
+
+
+#: The errors of a full device or quota: the run stops with DiskFull, its files readable.
+_FULL = (errno.ENOSPC, errno.EDQUOT)
+
+
 class RunOutput:
-    """The files of one run in ``folder``. ``lines``: how many data lines each CSV file holds;
-    given (a resumed run), the files are cut to those lines and appended to, and the fields
-    appended to fields.xdmf."""
+    """The files of one run in ``folder``. ``lines``: how many data lines each CSV file holds,
+    ``parts``: the closed field parts (``field_parts``); given (a resumed run,
+    ``prepare_resume`` having cut the files to them), the files are appended to.
+
+    A write that finds the device full (ENOSPC, EDQUOT) is remembered, not raised: the writes
+    after it are skipped on that rank, and ``agree`` (collective, at fixed points of every step)
+    raises ``DiskFull`` on all ranks. A temporary file is removed when its write fails."""
 
     def __init__(self, folder: pathlib.Path, comm: MPI.Comm, msh, write_fields: bool,
-                 lines: dict | None = None):
+                 lines: dict | None = None, parts=()):
         self.folder = folder
         self.comm = comm
         self._closed = False
-        self._ts = self._probes = self._patch = None
+        self.full: str | None = None
+        self._files: dict = {}
         self.columns = timeseries_columns(msh.geometry.dim)
         self.lines = dict(lines or {"timeseries": 0, "probes": 0, "patch": 0})
         headers = {"timeseries": self.columns, "probes": PROBE_COLUMNS,
                    "patch": patch_columns(msh.geometry.dim)}
         if comm.rank == 0:
-            files = {}
             for name, header in headers.items():
                 path = folder / f"{name}.csv"
+                self._files[name] = f = open(path, "w" if lines is None else "a", newline="")
                 if lines is None:
-                    files[name] = open(path, "w", newline="")
-                    csv.writer(files[name]).writerow(header)
-                else:
-                    _cut(path, 1 + self.lines[name])
-                    files[name] = open(path, "a", newline="")
-                files[name].flush()
-            self._ts_file, self._probe_file, self._patch_file = (
-                files["timeseries"], files["probes"], files["patch"])
-            self._ts, self._probes, self._patch = (csv.writer(f) for f in files.values())
-        self._xdmf = None
-        if write_fields:
-            append = lines is not None and (folder / "fields.xdmf").exists()
-            self._xdmf = compat.open_xdmf(comm, str(folder / "fields.xdmf"),
-                                          "a" if append else "w")
-            if not append:
-                self._xdmf.write_mesh(msh)
+                    self.guard(path, lambda f=f, h=header: _write_rows(f, [h]))
+        self.fields = field_parts.FieldParts(folder, comm, msh, parts) if write_fields \
+            else None
+        self.parts = list(parts)     # the closed parts when no fields are written
+        self.agree()
+
+    def guard(self, path, write, tmp=None) -> None:
+        """Call ``write()``, remembering a full device as a failed write of ``path`` (and
+        removing ``tmp``); once the device was found full, skip it."""
+        if self.full is not None:
+            return
+        try:
+            write()
+        except OSError as err:
+            if err.errno not in _FULL:
+                raise
+            self.full = str(path)
+            if tmp is not None:
+                pathlib.Path(tmp).unlink(missing_ok=True)
+
+    def agree(self) -> None:
+        """Collective: ``DiskFull`` on every rank if a write found the device full on any."""
+        where = self.comm.allgather(self.full)
+        full = next((w for w in where if w is not None), None)
+        if full is not None:
+            self.full = full
+            raise DiskFull(full)
+
+    def _write(self, name: str, rows) -> None:
+        def write():
+            _write_rows(self._files[name], rows)
+            self.lines[name] += len(rows)
+
+        self.guard(self.folder / f"{name}.csv", write)
 
     def write_row(self, row: dict) -> None:
-        self.lines["timeseries"] += 1
-        if self._ts is not None:
-            self._ts.writerow([_format(row.get(c, float("nan"))) for c in self.columns])
-            self._ts_file.flush()
+        if self._files:
+            self._write("timeseries", [[_format(row.get(c, float("nan"))) for c in self.columns]])
+        else:
+            self.lines["timeseries"] += 1
 
     def write_probes(self, t: float, values) -> None:
-        if self._probes is not None and values is not None:
-            self.lines["probes"] += len(values)
-            for i, (x, y, vx, vy) in enumerate(values):
-                self._probes.writerow([_format(t), i, _format(x), _format(y), _format(vx),
-                                       _format(vy)])
-            self._probe_file.flush()
+        if self._files and values is not None:
+            self._write("probes",
+                        [[_format(t), i, _format(x), _format(y), _format(vx), _format(vy)]
+                         for i, (x, y, vx, vy) in enumerate(values)])
 
     def write_patch(self, t: float, rows) -> None:
         """Rows (n, 8) of node, theta, x_rel, y, slip, pressure, traction, stick, and in 3D
         (n, 11) with z, slip_z, traction_z (rank 0)."""
-        if self._patch is not None and rows is not None:
-            self.lines["patch"] += len(rows)
-            for r in rows:
-                self._patch.writerow([_format(t), int(r[0])] + [_format(x) for x in r[1:7]]
-                                     + [int(r[7])] + [_format(x) for x in r[8:]])
-            self._patch_file.flush()
+        if self._files and rows is not None:
+            self._write("patch",
+                        [[_format(t), int(r[0])] + [_format(x) for x in r[1:7]] + [int(r[7])]
+                         + [_format(x) for x in r[8:]] for r in rows])
 
     def write_fields(self, t: float, functions) -> None:
-        if self._xdmf is not None:
-            for f in functions:
-                self._xdmf.write_function(f, t)
+        """Collective; a full device found by HDF5 (a RuntimeError of dolfinx's) is DiskFull."""
+        if self.fields is not None and self.full is None:
+            try:
+                self.fields.write(t, functions)
+            except RuntimeError:
+                if not _device_full(self.folder):
+                    raise
+                self.full = str(self.folder / field_parts.DIRECTORY
+                                / f"{self.fields.open_part}.h5")
+        self.agree()
 
-    def write_json(self, meta: dict) -> None:
+    def seal_fields(self) -> None:
+        """Close the open field part and list it in the index (collective; at a checkpoint);
+        ``DiskFull`` on every rank if the device is full."""
+        self._seal()
+        self.agree()
+
+    def _seal(self) -> None:
+        if self.fields is not None and self.full is None:
+            try:
+                self.fields.seal()
+            except RuntimeError:
+                if not _device_full(self.folder):
+                    raise
+                self.full = str(self.folder / field_parts.DIRECTORY
+                                / f"{self.fields.open_part}.h5")
+            except OSError as err:       # the index, on rank 0
+                if err.errno not in _FULL:
+                    raise
+                self.full = str(self.folder / field_parts.INDEX)
+            self.parts = list(self.fields.parts)
+
+    def write_json(self, meta: dict, agree: bool = True) -> None:
+        """run.json, atomically (a temporary file renamed): a full device leaves the previous
+        one. ``agree``: collective, raising DiskFull (not at the run's end)."""
         if self.comm.rank == 0:
             tmp = self.folder / "run.json.tmp"
-            tmp.write_text(json.dumps(meta, indent=2, default=_json_default) + "\n")
-            tmp.replace(self.folder / "run.json")
+            text = json.dumps(meta, indent=2, default=_json_default) + "\n"
+
+            def write():
+                tmp.write_text(text)
+                tmp.replace(self.folder / "run.json")
+
+            self.guard(self.folder / "run.json", write, tmp)
+        if agree:
+            self.agree()
 
     def close(self) -> None:
+        """Close every file (every exit path); after a full device the open field part is
+        closed if it can be and left out of the index, else deleted."""
         if self._closed:
             return
         self._closed = True
-        if self._xdmf is not None:
-            self._xdmf.close()
+        self._seal()
+        if self.fields is not None and self.full is not None:
+            self.fields.abandon()
         if self.comm.rank == 0:
-            for f in (self._ts_file, self._probe_file, self._patch_file):
-                f.close()
+            for f in self._files.values():
+                try:
+                    f.close()
+                except OSError as err:     # the last flush on a full device
+                    if err.errno not in _FULL:
+                        raise
 
 
-def _cut(path: pathlib.Path, keep: int) -> None:
-    """Keep the first ``keep`` lines of a file (the lines a checkpoint knew of)."""
-    with open(path, newline="") as f:
-        lines = f.readlines()[:keep]
-    with open(path, "w", newline="") as f:
-        f.writelines(lines)
+def _write_rows(file, rows) -> None:
+    """CSV rows, flushed whole (a kill leaves at most a cut last line)."""
+    csv.writer(file).writerows(rows)
+    file.flush()
+
+
+def _device_full(folder: pathlib.Path) -> bool:
+    """Whether the device of ``folder`` has (almost) no space left: what a failed HDF5 write
+    means when it says no more (dolfinx raises a RuntimeError without the errno)."""
+    return shutil.disk_usage(folder).free < 1 << 20
 
 
 def _json_default(value):
@@ -249,6 +335,7 @@ class Recorder:
                 self.output.write_patch(t, problem.patch_rows())
                 if self.probes is not None:
                     self.output.write_probes(t, self.probes.evaluate(problem.u_n, problem.v_n))
+                self.output.agree()
             self._steps_since_fields += 1
             if self._steps_since_fields >= self.every or dt == 0.0:
                 self.write_fields(problem, t)
@@ -269,6 +356,16 @@ class Recorder:
             problem.update_pressure()
             self.output.write_fields(t, (problem.u_n, problem.v_n, problem.pressure))
 
+    def seal(self) -> None:
+        """Close the open field part (at a checkpoint; collective)."""
+        if self.output is not None:
+            with profiling.timer("output"):
+                self.output.seal_fields()
+
+    def field_parts(self) -> list:
+        """The closed field parts ({"name", "times"} each) the checkpoint records."""
+        return list(self.output.parts) if self.output is not None else []
+
     def lines(self) -> dict:
         """How many data lines each CSV file holds (rank 0's count, broadcast)."""
         counts = self.output.lines if self.output is not None else {}
@@ -285,5 +382,6 @@ class Recorder:
 
     def finish(self, problem, t: float) -> None:
         """The fields of the last state, if not written yet (every exit path)."""
-        if self.output is not None and self._steps_since_fields > 0:
+        if self.output is not None and self.output.full is None \
+                and self._steps_since_fields > 0:
             self.write_fields(problem, t)

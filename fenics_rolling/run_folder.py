@@ -22,6 +22,8 @@ import shutil
 
 import numpy as np
 
+from fenics_rolling import field_parts
+
 #: The files of a run folder, by role.
 TIMESERIES, PROBES, PATCH, SUMMARY = "timeseries.csv", "probes.csv", "patch.csv", "run.json"
 
@@ -71,6 +73,68 @@ def prepare(path: str | os.PathLike, force: bool, comm=None, protect=()) -> path
     if error:
         raise FolderError(error)
     return folder
+
+
+# -- resuming -------------------------------------------------------------------------------
+def _cut(path: pathlib.Path, keep: int) -> int:
+    """Keep the first ``keep`` lines of a file (the lines a checkpoint knew of), truncating it
+    in place; returns how many lines (a cut last one included) were dropped."""
+    with open(path, "rb") as f:
+        data = f.read()
+    offset, count = 0, 0
+    while count < keep:
+        end = data.find(b"\n", offset)
+        if end < 0:
+            raise FolderError(
+                f"{path} holds {count} lines, its checkpoint knew of {keep}: it was changed "
+                "after the run; the run cannot be resumed")
+        offset, count = end + 1, count + 1
+    rest = data[offset:]
+    dropped = rest.count(b"\n") + (1 if rest and not rest.endswith(b"\n") else 0)
+    if rest:
+        os.truncate(path, offset)
+    return dropped
+
+
+def check_resume(folder: pathlib.Path, lines: dict, parts) -> None:
+    """``FolderError`` (one line) unless the folder holds what its checkpoint knew of: the
+    CSV files with at least their lines, and the closed field parts."""
+    for name, keep in lines.items():
+        path = folder / f"{name}.csv"
+        if not path.is_file():
+            raise FolderError(f"--resume {folder}: {path.name} is missing; the run "
+                                         "cannot be resumed")
+        with open(path, "rb") as f:
+            if sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b"")) \
+                    < keep + 1:
+                raise FolderError(
+                    f"--resume {folder}: {path.name} holds fewer rows than its checkpoint "
+                    f"knew of ({keep}); the run cannot be resumed")
+    try:
+        field_parts.check(folder, parts)
+    except field_parts.PartError as err:
+        raise FolderError(f"--resume {folder}: {err}; the run cannot be "
+                                     "resumed") from None
+
+
+def prepare_resume(folder: pathlib.Path, lines: dict, parts) -> str:
+    """Cut the folder back to its checkpoint (one process): the CSV files to its lines, the
+    field parts to its closed ones (the others deleted, the index rewritten), left-over
+    temporary files deleted. Returns what was dropped, in words ("" if nothing)."""
+    dropped = []
+    for name, keep in lines.items():
+        n = _cut(folder / f"{name}.csv", 1 + keep)
+        if n:
+            dropped.append(f"{n} line(s) of {name}.csv")
+    strays = field_parts.strays(folder, parts)
+    strays += [f for f in (folder / "run.json.tmp", folder / "checkpoint.npz.tmp.npz")
+               if f.exists()]
+    for path in strays:
+        path.unlink()
+    if strays:
+        dropped.append(", ".join(str(p.relative_to(folder)) for p in strays))
+    field_parts.write_index(folder, parts)
+    return "; ".join(dropped)
 
 
 # -- reading ----------------------------------------------------------------------------------

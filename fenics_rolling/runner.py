@@ -8,6 +8,7 @@ module, never the reverse).
 
 from __future__ import annotations
 
+import os
 import pathlib
 import platform
 import signal
@@ -20,6 +21,7 @@ from fenics_rolling import __version__
 # only inside ``run``: the CLI reads these before it hands its PETSc options to petsc4py.init.
 EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
+EXIT_DISK_FULL = 4
 EXIT_INTERRUPTED = 130
 
 
@@ -85,9 +87,12 @@ def resume(folder: str, overrides=(), *, progress: bool = True, comm=None) -> in
         if not pathlib.Path(folder).is_dir():
             raise checkpoint.CheckpointError(f"--resume {folder}: no such run folder")
         meta = run_folder.read_json(pathlib.Path(folder) / run_folder.SUMMARY, missing_ok=False)
+        _refuse_running(meta, folder)
         state, fields = checkpoint.load(folder)
         scene = load_scene(None, overrides, data=meta.get("scene", {}))
         checkpoint.check_scene(state, scene, folder)
+        run_folder.check_resume(pathlib.Path(folder), state["lines"],
+                                state.get("field_parts", []))
     except (run_folder.FolderError, checkpoint.CheckpointError) as err:
         _say(comm, f"fenics-rolling: {err}", sys.stderr)
         return EXIT_BAD_INPUT
@@ -96,6 +101,51 @@ def resume(folder: str, overrides=(), *, progress: bool = True, comm=None) -> in
         return EXIT_BAD_INPUT
     return run(scene, folder, progress=progress, comm=comm,
                scene_source=meta.get("scene_source", ""), resume_from=(state, fields, meta))
+
+
+def _refuse_running(meta: dict, folder) -> None:
+    """Refuse to resume a run whose process is still alive on this host (run.json's pid)."""
+    from fenics_rolling.run_folder import FolderError
+
+    pid = meta.get("pid")
+    if meta.get("status") != "running" or meta.get("host") != platform.node() or not pid:
+        return
+    try:
+        command = pathlib.Path(f"/proc/{int(pid)}/cmdline").read_bytes()
+    except (OSError, ValueError):
+        return
+    if b"fenics" in command:
+        raise FolderError(f"--resume {folder}: the run there is still going (process {pid}); "
+                          "stop it first")
+
+
+def _prepare_resume(folder, state, meta, comm) -> str:
+    """Cut ``folder`` back to the checkpoint ``state`` (rank 0; ``run_folder.prepare_resume``)
+    and say what was dropped; ``run_folder.FolderError`` on every rank if it cannot."""
+    from fenics_rolling import field_parts, run_folder
+
+    answer = None
+    if comm.rank == 0:
+        try:
+            parts = state.get("field_parts")
+            notes = []
+            if parts is None and (folder / field_parts.INDEX).exists():
+                # a folder of a version that wrote one fields.xdmf + fields.h5: kept aside
+                (folder / field_parts.INDEX).replace(folder / "fields_until_resume.xdmf")
+                notes.append("fields.xdmf renamed fields_until_resume.xdmf")
+            dropped = run_folder.prepare_resume(folder, state["lines"], parts or [])
+            answer = ("", "; ".join(notes + ([dropped] if dropped else [])))
+        except (run_folder.FolderError, OSError) as err:
+            answer = (f"--resume {folder}: cannot cut the folder back to its checkpoint: "
+                      f"{getattr(err, 'strerror', None) or err}", "")
+    error, dropped = comm.bcast(answer, root=0)
+    if error:
+        raise run_folder.FolderError(error)
+    step = state["stats"]["steps"]
+    if dropped:
+        _say(comm, f"fenics-rolling: resume: dropped what the run wrote after its checkpoint "
+                   f"(step {step}, t = {state['t']:.6g} s): {dropped}")
+    return dropped
 
 
 def run(scene, out: str, *, force: bool = False, progress: bool = True,
@@ -123,27 +173,41 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
     stop = _StopFlag()
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     meta = {"status": "running", "scene_source": scene_source, "started": started,
-            "scene": scene_to_dict(scene), "versions": versions(), "processes": comm.size}
+            "scene": scene_to_dict(scene), "versions": versions(), "processes": comm.size,
+            "host": platform.node(), "pid": os.getpid()}
     if resume_from is not None:
         meta["started"] = resume_from[2].get("started", started)
+
+    def record_checkpoint(sim):
+        """run.json at a checkpoint: still running, resumable from this step."""
+        files.write_json(dict(meta, checkpoint={"step": sim.stats["steps"], "t": sim.t,
+                                                 "phase": sim.phase},
+                              resumed=list(sim.resumes)))
     files = sim = summary = None
     code = 0
     try:
         profile = profiling.Profile(comm)
         problem = models.create_problem(scene, comm)
-        if resume_from is not None:
-            checkpoint.check(resume_from[0], scene, problem.num_dofs, folder)
+        state = None if resume_from is None else resume_from[0]
+        dropped = ""
+        if state is not None:
+            checkpoint.check(state, scene, problem.num_dofs, folder)
+            dropped = _prepare_resume(folder, state, resume_from[2], comm)
         solver = select.create_solver(problem)
         probes = output.ProbeSet(problem.msh, scene.output.probes, scene.reference_centre,
                                  scene.wheel.outer_radius)
         with profiling.timer("output"):
             files = output.RunOutput(folder, comm, problem.msh, scene.output.fields,
-                                     None if resume_from is None else resume_from[0]["lines"])
+                                     None if state is None else state["lines"],
+                                     [] if state is None else state.get("field_parts") or [])
         recorder = output.Recorder(files, probes, scene.output.every, progress, comm)
         sim = Simulation(scene, problem, solver, recorder, stop, profile,
-                         checkpoint.Checkpointer(folder, comm, scene.output.checkpoint_every))
-        if resume_from is not None:
+                         checkpoint.Checkpointer(folder, comm, scene.output.checkpoint_every,
+                                                 record_checkpoint))
+        if state is not None:
             checkpoint.restore(sim, *resume_from[:2])
+            sim.resumes[-1].update(previous_status=resume_from[2].get("status", "unknown"),
+                                   dropped=dropped)
             _say(comm, f"fenics-rolling: resuming {folder}/ at t = {sim.t:.6g} s "
                        f"(step {sim.stats['steps']}, {sim.phase})")
         meta["dofs"] = problem.num_dofs
@@ -154,9 +218,18 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
     except output.ProbeOutside as err:
         _say(comm, f"fenics-rolling: scene error: {err}", sys.stderr)
         code = EXIT_BAD_INPUT
-    except checkpoint.CheckpointError as err:
+    except (checkpoint.CheckpointError, run_folder.FolderError) as err:
         _say(comm, f"fenics-rolling: {err}", sys.stderr)
         code = EXIT_BAD_INPUT
+    except output.DiskFull as err:
+        step = sim.stats["steps"] if sim is not None else 0
+        message = (f"no space left on device while writing {err.path}; the run stopped at "
+                   f"step {step}; the files written so far are readable; free space and "
+                   f"resume with `run --resume {folder}`")
+        _say(comm, f"fenics-rolling: {message}", sys.stderr)
+        if sim is not None:
+            sim.status, sim.message = "disk full", message
+        code = EXIT_DISK_FULL
     except RunDiverged as err:
         _say(comm, f"fenics-rolling: diverged: {err}", sys.stderr)
         code = EXIT_DIVERGED
@@ -175,7 +248,7 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
             meta.update(summary)
             meta["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
             if files is not None:
-                files.write_json(meta)
+                files.write_json(meta, agree=False)
         stop.restore()
     if summary is not None:
         _say(comm, profiling.format_profile(summary["profile"], summary["newton"]["steps"]))

@@ -52,12 +52,16 @@ def assert_readable(folder, status):
     assert meta["status"] == status
     grids = {g.get("Name") for g in ET.parse(folder / "fields.xdmf").iter("Grid")}
     assert {"displacement", "velocity", "contact_pressure"} <= grids, grids
-    with h5py.File(folder / "fields.h5", "r") as h5:
-        steps = list(h5["Function"]["displacement"].keys())
-        assert steps
-        # quadratic geometry: the mesh nodes and the P2 displacement share one layout
-        assert h5["Function"]["displacement"][steps[-1]].shape[0] == h5["Mesh"]["mesh"][
-            "geometry"].shape[0]
+    # the index lists closed field parts (fields/part_NNNN.h5), each with its own mesh
+    parts = sorted((folder / "fields").glob("part_*.h5"))
+    assert parts
+    for part in parts:
+        with h5py.File(part, "r") as h5:
+            steps = list(h5["Function"]["displacement"].keys())
+            assert steps
+            # quadratic geometry: the mesh nodes and the P2 displacement share one layout
+            assert h5["Function"]["displacement"][steps[-1]].shape[0] == h5["Mesh"]["mesh"][
+                "geometry"].shape[0]
     return rows, meta
 
 

@@ -287,9 +287,10 @@ def test_stopped_run(run_folder, tmp_path):
     folder = tmp_path / "stopped"
     shutil.copytree(run_folder, folder)
     full = wheel_fields.read_fields(run_folder)
-    with h5py.File(folder / "fields.h5", "a") as h5:
+    last = full.sources[-1]
+    with h5py.File(folder / last.h5.relative_to(run_folder), "a") as h5:
         for name in ("velocity", "contact_pressure"):
-            del h5[f"Function/{name}/{full.names[-1]}"]
+            del h5[last.datasets[name]]
     lines = (folder / "timeseries.csv").read_text().splitlines()
     (folder / "timeseries.csv").write_text("\n".join(lines[:-3] + [lines[-3][:7]]))
     fields = wheel_fields.read_fields(folder)

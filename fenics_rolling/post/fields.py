@@ -1,11 +1,12 @@
 """The field output of a run folder, read with numpy and h5py: the wheel's nodes and cells,
 the fields at each output time, the phase of each time, and the von Mises stress per cell.
 
-What is read. ``fields.h5`` (dolfinx XDMF heavy data) holds the reference node coordinates X of
-the quadratic mesh (Triangle_6: three vertices, then the midpoints of the edges (0, 1), (1, 2),
-(2, 0), the VTK order), and at every output time t the node values of the displacement u, the
-velocity and the contact pressure. The dataset of time t is named by t with '.' written as '_'.
-A run that stopped early (diverged, interrupted) has fewer times: whatever is there is used.
+What is read. ``fields.xdmf``, the index of the field parts (``fenics_rolling.field_parts``),
+names for every output time t the HDF5 datasets of the node values of the displacement u, the
+velocity and the contact pressure, and the part's mesh: the reference node coordinates X of the
+quadratic mesh (Triangle_6: three vertices, then the midpoints of the edges (0, 1), (1, 2),
+(2, 0), the VTK order). A run that stopped early (diverged, interrupted, killed) has fewer
+times: whatever the index lists is used.
 ``run.json`` gives the material, the bedding level and the model kind; ``timeseries.csv`` the
 phase ("settle" or "drive") of every step (both read through ``fenics_rolling.run_folder``).
 
@@ -24,6 +25,8 @@ from __future__ import annotations
 import os
 import pathlib
 from dataclasses import dataclass
+
+import xml.etree.ElementTree as ET
 
 import h5py
 import numpy as np
@@ -52,25 +55,48 @@ class State:
 
 
 @dataclass(frozen=True)
+class Source:
+    """Where the fields of one output time are: the HDF5 file, its datasets by field name, and
+    the file whose mesh they are on (each field part holds its own copy)."""
+
+    h5: pathlib.Path
+    datasets: dict
+    mesh: pathlib.Path
+
+
+@dataclass(frozen=True)
 class Fields:
-    """The field output of a run: reference nodes X (n, 2) (m), Triangle_6 cells (m, 6) and
-    the output times (s, sorted) with their h5 dataset names."""
+    """The field output of a run: reference nodes X (n, 2) (m), Triangle_6 cells (m, 6) (of
+    the first part's mesh), the output times (s, sorted) and where each is (``Source``)."""
 
     path: pathlib.Path
     points: np.ndarray
     cells: np.ndarray
     times: np.ndarray
-    names: tuple[str, ...]
+    sources: tuple[Source, ...]
+    mesh: pathlib.Path | None = None       # the file of points and cells
 
     def nearest(self, t: float) -> float:
         """The output time closest to ``t``."""
         return float(self.times[self._index(t)])
 
     def at(self, t: float) -> State:
-        """The fields at the output time closest to ``t``."""
+        """The fields at the output time closest to ``t``, on the reference nodes (a part
+        written on another number of processes orders its nodes otherwise: matched by their
+        coordinates)."""
         i = self._index(t)
-        with h5py.File(self.path, "r") as h5:
-            u, v, p = (np.asarray(h5[f"Function/{name}/{self.names[i]}"]) for name in FIELD_NAMES)
+        source = self.sources[i]
+        with h5py.File(source.h5, "r") as h5:
+            u, v, p = (np.asarray(h5[source.datasets[name]]) for name in FIELD_NAMES)
+        own = self.points
+        if source.mesh != self.mesh:
+            with h5py.File(source.mesh, "r") as h5:
+                own = np.asarray(h5["Mesh/mesh/geometry"], dtype=float)[:, :2]
+        if own.shape != self.points.shape or not np.array_equal(own, self.points):
+            from scipy.spatial import cKDTree
+
+            where = cKDTree(own).query(self.points)[1]
+            u, v, p = u[where], v[where], p.reshape(len(own), -1)[where]
         return State(float(self.times[i]), u[:, :2], v[:, :2], p.reshape(-1))
 
     def _index(self, t: float) -> int:
@@ -79,24 +105,51 @@ class Fields:
         return int(np.argmin(np.abs(self.times - t)))
 
 
-def _dataset_time(name: str) -> float:
-    """Time of an h5 dataset name: the time with '.' written as '_' (``0_25`` -> 0.25)."""
-    return float(name.replace("_", "."))
+def _heavy(folder: pathlib.Path, item) -> tuple[pathlib.Path, str]:
+    """(HDF5 file, dataset) of an XDMF DataItem's text ``file.h5:/path``."""
+    name, _, dataset = item.text.strip().partition(":")
+    return folder / name, dataset
 
 
 def read_fields(folder: str | os.PathLike) -> Fields:
-    """The mesh and output times of ``folder/fields.h5``: the times at which all fields exist."""
-    path = pathlib.Path(folder) / "fields.h5"
+    """The mesh and output times of ``folder/fields.xdmf`` (the index of the field parts, or the
+    one file of a run folder of an older version): the times at which all fields exist."""
+    folder = pathlib.Path(folder)
+    path = folder / "fields.xdmf"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no field output (was output.fields false?)")
-    with h5py.File(path, "r") as h5:
-        points = np.asarray(h5["Mesh/mesh/geometry"], dtype=float)[:, :2]
-        cells = np.asarray(h5["Mesh/mesh/topology"], dtype=np.int64)
-        groups = [h5.get(f"Function/{name}") for name in FIELD_NAMES]
-        names = set.intersection(*(set(g.keys()) if g is not None else set() for g in groups))
-    names = sorted(names, key=_dataset_time)
-    times = np.array([_dataset_time(n) for n in names], dtype=float)
-    return Fields(path, points, cells, times, tuple(names))
+    domain = ET.parse(path).getroot().find("Domain")
+    mesh = next(g for g in domain if g.get("GridType") == "Uniform")
+    mesh_h5, geometry = _heavy(folder, mesh.find("Geometry/DataItem"))
+    entries: dict[float, dict] = {}
+    for collection in domain:
+        name = collection.get("Name")
+        if collection.get("CollectionType") != "Temporal" or name not in FIELD_NAMES:
+            continue
+        for grid in collection.findall("Grid"):
+            h5, dataset = _heavy(folder, grid.find("Attribute/DataItem"))
+            own = grid.find("Geometry/DataItem")
+            entry = entries.setdefault(float(grid.find("Time").get("Value")), {
+                "h5": h5, "mesh": mesh_h5 if own is None else _heavy(folder, own)[0],
+                "datasets": {}})
+            entry["datasets"][name] = dataset
+    present = {}                       # the datasets each HDF5 file holds (a part may lack some)
+    for h5name in {e["h5"] for e in entries.values()}:
+        try:
+            with h5py.File(h5name, "r") as h5:
+                present[h5name] = {f"/Function/{n}/{k}" for n in FIELD_NAMES
+                                   if f"Function/{n}" in h5 for k in h5[f"Function/{n}"]}
+        except OSError:
+            present[h5name] = set()
+    times = sorted(t for t, e in entries.items() if len(e["datasets"]) == len(FIELD_NAMES)
+                   and set(e["datasets"].values()) <= present[e["h5"]])
+    with h5py.File(mesh_h5, "r") as h5:
+        points = np.asarray(h5[geometry], dtype=float)[:, :2]
+        cells = np.asarray(h5[_heavy(folder, mesh.find("Topology/DataItem"))[1]],
+                           dtype=np.int64)
+    sources = tuple(Source(entries[t]["h5"], entries[t]["datasets"], entries[t]["mesh"])
+                    for t in times)
+    return Fields(path, points, cells, np.array(times, dtype=float), sources, mesh_h5)
 
 
 @dataclass(frozen=True)

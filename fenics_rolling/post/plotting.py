@@ -53,8 +53,8 @@ def plot_folder(folder: str | os.PathLike, exaggeration: float = figures.DEFAULT
     out, note, shots = run.folder / "figures", "", []
     if pictures and "lateral_force" in run.series:
         note = "3D run: no wheel pictures (open fields.xdmf in ParaView)"
-    elif pictures and not (run.folder / "fields.h5").exists():
-        note = "no fields.h5: no wheel pictures"
+    elif pictures and not (run.folder / "fields.xdmf").exists():
+        note = "no fields.xdmf: no wheel pictures"
     elif pictures:
         try:
             shots = wheel.render_wheel(folder, out) + [wheel.animate_drive(folder, out)]
