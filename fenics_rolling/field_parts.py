@@ -76,13 +76,17 @@ def _part_grids(folder: pathlib.Path, name: str):
     return mesh, fields
 
 
-def index_xml(folder: pathlib.Path, parts) -> str:
-    """The text of fields.xdmf over the closed ``parts`` ({"name", "times"} each, in order)."""
+def index_xml(folder: pathlib.Path, parts, cache: dict | None = None) -> str:
+    """The text of fields.xdmf over the closed ``parts`` ({"name", "times"} each, in order);
+    ``cache``: the parts' grids read before, by name (a closed part does not change)."""
+    cache = {} if cache is None else cache
     root = ET.Element("Xdmf", Version="3.0")
     domain = ET.SubElement(root, "Domain")
     collections: dict[str, ET.Element] = {}
     for i, part in enumerate(parts):
-        mesh, fields = _part_grids(folder, part["name"])
+        if part["name"] not in cache:
+            cache[part["name"]] = _part_grids(folder, part["name"])
+        mesh, fields = cache[part["name"]]
         if i == 0:
             domain.append(mesh)
         for name, steps in fields.items():
@@ -94,7 +98,7 @@ def index_xml(folder: pathlib.Path, parts) -> str:
     return _HEADER + ET.tostring(root, encoding="unicode") + "\n"
 
 
-def write_index(folder: pathlib.Path, parts) -> None:
+def write_index(folder: pathlib.Path, parts, cache: dict | None = None) -> None:
     """Rewrite fields.xdmf (one process): a temporary file renamed; no index without parts.
     An OSError (a full disk) leaves the previous index and no temporary file."""
     target, tmp = folder / INDEX, folder / (INDEX + ".tmp")
@@ -102,7 +106,7 @@ def write_index(folder: pathlib.Path, parts) -> None:
         target.unlink(missing_ok=True)
         return
     try:
-        tmp.write_text(index_xml(folder, parts))
+        tmp.write_text(index_xml(folder, parts, cache))
         tmp.replace(target)
     except OSError:
         tmp.unlink(missing_ok=True)
@@ -134,6 +138,7 @@ class FieldParts:
         self.parts = [dict(p) for p in parts]
         self._xdmf = None
         self._times: list[float] = []
+        self._grids: dict = {}
         if comm.rank == 0:
             (self.folder / DIRECTORY).mkdir(exist_ok=True)
         comm.barrier()
@@ -163,7 +168,7 @@ class FieldParts:
         self.parts.append({"name": self.open_part, "times": self._times})
         self._times = []
         if self.comm.rank == 0:
-            write_index(self.folder, self.parts)
+            write_index(self.folder, self.parts, self._grids)
 
     def abandon(self) -> None:
         """After a failed write (a full disk): close the open part if that still works, else

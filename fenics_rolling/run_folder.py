@@ -1,6 +1,7 @@
 """A run folder on disk: creating it without losing earlier results, and reading it back.
 
-This is the one reader of what ``fenics-rolling run`` writes (``output.RunOutput``):
+``prepare_resume`` cuts a folder back to its checkpoint for ``run --resume``. This is the one
+reader of what ``fenics-rolling run`` writes (``output.RunOutput``):
 ``timeseries.csv``, ``probes.csv``, ``patch.csv`` and ``run.json``. The post-processing
 (``post/``) and the parameter studies (``study.py``) read runs through it, so a change of a file
 format is made here once. It imports neither dolfinx nor PETSc.
@@ -76,22 +77,40 @@ def prepare(path: str | os.PathLike, force: bool, comm=None, protect=()) -> path
 
 
 # -- resuming -------------------------------------------------------------------------------
+def _line_end(path: pathlib.Path, keep: int) -> tuple[int | None, int]:
+    """(byte offset after the first ``keep`` lines, or None if there are fewer; how many lines,
+    a cut last one included, follow them), reading the file in blocks."""
+    offset, count, after, tail = 0, 0, 0, b""
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            start = 0
+            while count < keep:
+                end = block.find(b"\n", start)
+                if end < 0:
+                    start = len(block)
+                    break
+                count, start = count + 1, end + 1
+            if count < keep:
+                offset += len(block)
+                continue
+            if not after and not tail:
+                offset += start
+                block = block[start:]
+            after += block.count(b"\n")
+            tail = block[-1:] or tail
+    if count < keep:
+        return None, 0
+    return offset, after + (1 if tail and tail != b"\n" else 0)
+
+
 def _cut(path: pathlib.Path, keep: int) -> int:
     """Keep the first ``keep`` lines of a file (the lines a checkpoint knew of), truncating it
-    in place; returns how many lines (a cut last one included) were dropped."""
-    with open(path, "rb") as f:
-        data = f.read()
-    offset, count = 0, 0
-    while count < keep:
-        end = data.find(b"\n", offset)
-        if end < 0:
-            raise FolderError(
-                f"{path} holds {count} lines, its checkpoint knew of {keep}: it was changed "
-                "after the run; the run cannot be resumed")
-        offset, count = end + 1, count + 1
-    rest = data[offset:]
-    dropped = rest.count(b"\n") + (1 if rest and not rest.endswith(b"\n") else 0)
-    if rest:
+    in place (no copy a kill could break); returns how many lines were dropped."""
+    offset, dropped = _line_end(path, keep)
+    if offset is None:
+        raise FolderError(f"{path} holds fewer lines than its checkpoint knew of ({keep}); the "
+                          "run cannot be resumed")
+    if dropped:
         os.truncate(path, offset)
     return dropped
 
@@ -102,19 +121,15 @@ def check_resume(folder: pathlib.Path, lines: dict, parts) -> None:
     for name, keep in lines.items():
         path = folder / f"{name}.csv"
         if not path.is_file():
-            raise FolderError(f"--resume {folder}: {path.name} is missing; the run "
-                                         "cannot be resumed")
-        with open(path, "rb") as f:
-            if sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b"")) \
-                    < keep + 1:
-                raise FolderError(
-                    f"--resume {folder}: {path.name} holds fewer rows than its checkpoint "
-                    f"knew of ({keep}); the run cannot be resumed")
+            raise FolderError(f"--resume {folder}: {path.name} is missing; the run cannot be "
+                              "resumed")
+        if _line_end(path, keep + 1)[0] is None:
+            raise FolderError(f"--resume {folder}: {path.name} holds fewer rows than its "
+                              f"checkpoint knew of ({keep}); the run cannot be resumed")
     try:
         field_parts.check(folder, parts)
     except field_parts.PartError as err:
-        raise FolderError(f"--resume {folder}: {err}; the run cannot be "
-                                     "resumed") from None
+        raise FolderError(f"--resume {folder}: {err}; the run cannot be resumed") from None
 
 
 def prepare_resume(folder: pathlib.Path, lines: dict, parts) -> str:
@@ -125,16 +140,15 @@ def prepare_resume(folder: pathlib.Path, lines: dict, parts) -> str:
     for name, keep in lines.items():
         n = _cut(folder / f"{name}.csv", 1 + keep)
         if n:
-            dropped.append(f"{n} line(s) of {name}.csv")
+            dropped.append(f"{n} row(s) of {name}.csv")
     strays = field_parts.strays(folder, parts)
     strays += [f for f in (folder / "run.json.tmp", folder / "checkpoint.npz.tmp.npz")
                if f.exists()]
     for path in strays:
         path.unlink()
-    if strays:
-        dropped.append(", ".join(str(p.relative_to(folder)) for p in strays))
+    dropped += [str(p.relative_to(folder)) for p in strays]
     field_parts.write_index(folder, parts)
-    return "; ".join(dropped)
+    return ", ".join(dropped)
 
 
 # -- reading ----------------------------------------------------------------------------------

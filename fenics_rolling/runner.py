@@ -134,7 +134,7 @@ def _prepare_resume(folder, state, meta, comm) -> str:
                 (folder / field_parts.INDEX).replace(folder / "fields_until_resume.xdmf")
                 notes.append("fields.xdmf renamed fields_until_resume.xdmf")
             dropped = run_folder.prepare_resume(folder, state["lines"], parts or [])
-            answer = ("", "; ".join(notes + ([dropped] if dropped else [])))
+            answer = ("", ", ".join(notes + ([dropped] if dropped else [])))
         except (run_folder.FolderError, OSError) as err:
             answer = (f"--resume {folder}: cannot cut the folder back to its checkpoint: "
                       f"{getattr(err, 'strerror', None) or err}", "")
@@ -144,7 +144,7 @@ def _prepare_resume(folder, state, meta, comm) -> str:
     step = state["stats"]["steps"]
     if dropped:
         _say(comm, f"fenics-rolling: resume: dropped what the run wrote after its checkpoint "
-                   f"(step {step}, t = {state['t']:.6g} s): {dropped}")
+                   f"at step {step} (t = {state['t']:.6g} s): {dropped}")
     return dropped
 
 
@@ -180,9 +180,8 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
 
     def record_checkpoint(sim):
         """run.json at a checkpoint: still running, resumable from this step."""
-        files.write_json(dict(meta, checkpoint={"step": sim.stats["steps"], "t": sim.t,
-                                                 "phase": sim.phase},
-                              resumed=list(sim.resumes)))
+        meta["checkpoint"] = {"step": sim.stats["steps"], "t": sim.t, "phase": sim.phase}
+        files.write_json(dict(meta, resumed=list(sim.resumes)))
     files = sim = summary = None
     code = 0
     try:
