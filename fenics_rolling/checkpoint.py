@@ -26,6 +26,7 @@ another mesh is refused with one line (``CheckpointError``). A checkpoint's scen
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import pathlib
 
@@ -96,7 +97,11 @@ class Checkpointer:
             tmp = self.folder / (FILE + ".tmp.npz")
 
             def save():
-                np.savez(tmp, state=np.array(json.dumps(state)), **arrays)
+                # built in memory: numpy's zip writer, failing on a full disk, complains
+                # from its destructor
+                data = io.BytesIO()
+                np.savez(data, state=np.array(json.dumps(state)), **arrays)
+                tmp.write_bytes(data.getbuffer())
                 tmp.replace(self.folder / FILE)
 
             if sim.recorder.output is None:

@@ -171,17 +171,19 @@ class FieldParts:
             write_index(self.folder, self.parts, self._grids)
 
     def abandon(self) -> None:
-        """After a failed write (a full disk): close the open part if that still works, else
-        delete it; it is not listed in the index (nor in any checkpoint)."""
+        """After a failed write (a full disk): close the open part and delete it. Its fields
+        are after the last checkpoint (a resume drops them) and its HDF5 write failed; deleted,
+        it frees the space for run.json to say what happened."""
         if self._xdmf is None:
             return
         xdmf, self._xdmf, self._times = self._xdmf, None, []
         try:
             xdmf.close()
         except RuntimeError:
-            if self.comm.rank == 0:
-                for ext in (".xdmf", ".h5"):
-                    (self.folder / DIRECTORY / f"{self.open_part}{ext}").unlink(missing_ok=True)
+            pass
+        if self.comm.rank == 0:
+            for ext in (".xdmf", ".h5"):
+                (self.folder / DIRECTORY / f"{self.open_part}{ext}").unlink(missing_ok=True)
 
 
 def field_times(folder: os.PathLike) -> list[float]:

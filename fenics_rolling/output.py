@@ -178,17 +178,17 @@ class RunOutput:
         self.parts = list(parts)     # the closed parts when no fields are written
         self.agree()
 
-    def guard(self, path, write, tmp=None) -> None:
+    def guard(self, path, write, tmp=None, retry: bool = False) -> None:
         """Call ``write()``, remembering a full device as a failed write of ``path`` (and
-        removing ``tmp``); once the device was found full, skip it."""
-        if self.full is not None:
+        removing ``tmp``); once the device was found full, skip it unless ``retry``."""
+        if self.full is not None and not retry:
             return
         try:
             write()
         except OSError as err:
             if err.errno not in _FULL:
                 raise
-            self.full = str(path)
+            self.full = self.full or str(path)
             if tmp is not None:
                 pathlib.Path(tmp).unlink(missing_ok=True)
 
@@ -262,7 +262,8 @@ class RunOutput:
 
     def write_json(self, meta: dict, agree: bool = True) -> None:
         """run.json, atomically (a temporary file renamed): a full device leaves the previous
-        one. ``agree``: collective, raising DiskFull (not at the run's end)."""
+        one. ``agree``: collective, raising DiskFull; without (at the run's end) it is tried
+        also after a full device (a failed write may have freed space)."""
         if self.comm.rank == 0:
             tmp = self.folder / "run.json.tmp"
             text = json.dumps(meta, indent=2, default=_json_default) + "\n"
@@ -271,13 +272,13 @@ class RunOutput:
                 tmp.write_text(text)
                 tmp.replace(self.folder / "run.json")
 
-            self.guard(self.folder / "run.json", write, tmp)
+            self.guard(self.folder / "run.json", write, tmp, retry=not agree)
         if agree:
             self.agree()
 
     def close(self) -> None:
         """Close every file (every exit path); after a full device the open field part is
-        closed if it can be and left out of the index, else deleted."""
+        deleted (``FieldParts.abandon``)."""
         if self._closed:
             return
         self._closed = True

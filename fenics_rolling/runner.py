@@ -222,9 +222,12 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
         code = EXIT_BAD_INPUT
     except output.DiskFull as err:
         step = sim.stats["steps"] if sim is not None else 0
+        then = (f"resume with `run --resume {folder}`"
+                if (folder / checkpoint.FILE).exists() else
+                "run it again (it wrote no checkpoint to resume from)")
         message = (f"no space left on device while writing {err.path}; the run stopped at "
                    f"step {step}; the files written so far are readable; free space and "
-                   f"resume with `run --resume {folder}`")
+                   f"{then}")
         _say(comm, f"fenics-rolling: {message}", sys.stderr)
         if sim is not None:
             sim.status, sim.message = "disk full", message
