@@ -13,6 +13,7 @@ import signal
 import subprocess
 import sys
 import time
+import xml.etree.ElementTree as ET
 
 import h5py
 import numpy as np
@@ -22,6 +23,7 @@ from scipy.spatial import cKDTree
 
 from conftest import COARSE, SUBPROCESS_ENV
 from fenics_rolling import checkpoint, field_parts, output, run_folder
+from fenics_rolling.field_parts import field_times
 from fenics_rolling.post.fields import read_fields
 from fenics_rolling.runner import EXIT_DISK_FULL
 
@@ -85,13 +87,20 @@ def _meta(folder):
 
 
 def _assert_fields_readable(folder):
-    """Every time fields.xdmf lists opens with h5py and is finite; each time once."""
+    """Every dataset fields.xdmf names opens with h5py, has the shape the XDMF says and is
+    finite; each field's times are listed once, in order; the reader agrees."""
+    domain = ET.parse(folder / field_parts.INDEX).getroot().find("Domain")
+    for collection in domain.findall("Grid[@CollectionType='Temporal']"):
+        times = [float(g.find("Time").get("Value")) for g in collection.findall("Grid")]
+        assert len(times) and np.all(np.diff(times) > 0), collection.get("Name")
+        for item in collection.iter("DataItem"):
+            name, _, dataset = item.text.strip().partition(":")
+            with h5py.File(folder / name, "r") as h5:
+                values = np.asarray(h5[dataset])
+            assert values.shape == tuple(int(n) for n in item.get("Dimensions").split())
+            assert np.all(np.isfinite(values))
     fields = read_fields(folder)
-    listed = field_parts.field_times(folder)
-    assert len(set(listed)) == len(listed) and list(fields.times) == sorted(listed)
-    for t in fields.times:
-        state = fields.at(t)
-        assert np.all(np.isfinite(state.displacement)) and np.all(np.isfinite(state.pressure))
+    assert list(fields.times) == field_times(folder)
     return fields
 
 
@@ -130,9 +139,8 @@ def assert_same_run(folder, reference, atol=1e-9):
               "z1": radius, "z2": radius, "alpha": 1.0, "v1": np.sqrt(gravity * radius),
               "v2": np.sqrt(gravity * radius), "omega": np.sqrt(gravity / radius),
               "slip_velocity": np.sqrt(gravity * radius),
-              **{name: weight * radius for name in a if name.endswith(("_energy", "_work",
-                                                                        "_dissipation",
-                                                                        "_residual"))}}
+              **{name: weight * radius for name in a
+                 if name.endswith(("_energy", "_work", "_dissipation", "_residual"))}}
     assert list(a["phase"]) == list(b["phase"])
     np.testing.assert_allclose(b["t"], a["t"], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(b["newton_iterations"], a["newton_iterations"])
@@ -155,10 +163,10 @@ def test_killed_three_times_and_resumed_equals_the_uninterrupted_run(reference, 
     """SIGKILL in the settle (a step after a checkpoint), in the drive, and as soon as a
     checkpoint's temporary file shows (the folder polled; up to three tries until the kill
     leaves one behind, i.e. hit the write itself; a near miss kills between the field part's
-    close and the checkpoint's rename, also a moment to survive): after each kill run.json says "running" with the
-    last checkpoint's step and every field fields.xdmf lists reads back; each resume says in
-    one line what it dropped and removes it (no stray part, no .tmp); the run finally equals
-    the uninterrupted one and run.json lists the three resumes."""
+    close and the checkpoint's rename, also a moment to survive). After each kill run.json
+    says "running" with the last checkpoint's step and every field fields.xdmf lists reads
+    back; each resume says in one line what it dropped and removes it (no stray part, no
+    .tmp); the run finally equals the uninterrupted one and run.json lists the resumes."""
     folder = tmp_path / "killed"
     steps: list[int] = []
     proc = _start("--out", str(folder), *ARGS)

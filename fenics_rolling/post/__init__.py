@@ -2,7 +2,8 @@
 
 - ``plotting``: ``fenics-rolling plot DIR``, ``plot_folder``: figures, pictures and report;
 - ``figures``: the paper's Figs. 2-4, the patch map, the energy audit (matplotlib);
-- ``fields``: ``fields.h5`` read with h5py, the von Mises stress of the P2 cells;
+- ``fields``: the field parts (``fields.xdmf``) read with h5py, the von Mises stress of the
+  P2 cells;
 - ``pictures``: the deformed wheel drawn off-screen with pyvista, the drive animation;
 - ``report``: ``report.md`` and ``report.html`` with the key numbers;
 - ``compare``: ``fenics-rolling compare DIR ... --out FOLDER``.
