@@ -156,7 +156,8 @@ def load(folder) -> tuple[dict, dict]:
             fields = {name: data[name] for name in FIELDS + ("nodes",)}
     except FileNotFoundError:
         raise CheckpointError(f"--resume {folder}: no {FILE} there (the run wrote none: it "
-                              "stopped before its first step, or is not a run folder)") from None
+                              "stopped before its first checkpoint, or is not a run folder)"
+                              ) from None
     except (OSError, ValueError, KeyError) as err:
         raise CheckpointError(f"--resume {folder}: cannot read {path}: {err}") from None
     return state, fields

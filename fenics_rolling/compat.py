@@ -138,3 +138,25 @@ def nodal_facet_metadata(gdim: int, degree: int) -> dict:
     points, weights = NODAL_RULES[("interval" if gdim == 2 else "triangle", degree)]
     return {"quadrature_rule": "custom", "quadrature_degree": degree,
             "quadrature_points": points, "quadrature_weights": weights}
+
+
+def silence_hdf5_errors() -> None:
+    """Stop the HDF5 libraries loaded in this process (dolfinx's, h5py's) printing their error
+    stack to stderr: dolfinx still raises its RuntimeError, and a full disk is said in one line
+    (``output.DiskFull``). Found in /proc/self/maps by name (libhdf5_openmpi.so.103 on Debian 12,
+    .so.310 on Debian 13); a system without /proc keeps the stacks."""
+    import ctypes
+
+    try:
+        with open("/proc/self/maps") as maps:
+            paths = {line.split()[-1] for line in maps if "/libhdf5" in line
+                     and "_hl" not in line.rsplit("/", 1)[-1]}
+    except OSError:
+        return
+    for path in sorted(paths):
+        try:
+            library = ctypes.CDLL(path)
+            library.H5Eset_auto2.argtypes = [ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p]
+            library.H5Eset_auto2(0, None, None)        # H5E_DEFAULT: the default error stack
+        except (OSError, AttributeError):
+            pass

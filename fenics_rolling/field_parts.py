@@ -153,6 +153,7 @@ class FieldParts:
             from fenics_rolling import compat
 
             path = self.folder / DIRECTORY / f"{self.open_part}.xdmf"
+            compat.silence_hdf5_errors()          # a full disk is one line, not a stack
             self._xdmf = compat.open_xdmf(self.comm, str(path), "w")
             self._xdmf.write_mesh(self.msh)
         for f in functions:

@@ -254,7 +254,7 @@ def test_a_full_disk_stops_the_run_in_one_line_and_it_resumes_once_there_is_room
         folder = where / "run"
         full = _run("--out", str(folder), *ARGS)
         assert full.returncode == EXIT_DISK_FULL == 4
-        lines = [line for line in full.stderr.splitlines() if line.startswith("fenics-rolling")]
+        lines = full.stderr.strip().splitlines()      # no HDF5 error stack (compat)
         assert len(lines) == 1 and FULL.fullmatch(lines[0]), full.stderr
         assert FULL.fullmatch(lines[0]).group(3) == str(folder)
         assert not [f for f in folder.rglob("*tmp*")]
