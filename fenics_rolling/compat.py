@@ -160,3 +160,23 @@ def silence_hdf5_errors() -> None:
             library.H5Eset_auto2(0, None, None)        # H5E_DEFAULT: the default error stack
         except (OSError, AttributeError):
             pass
+
+
+#: XDMF files whose close failed (a full disk): kept, see ``close_or_keep_xdmf``
+_UNCLOSED: list = []
+
+
+def close_or_keep_xdmf(xdmf) -> bool:
+    """Close an XDMF file (collective); False if HDF5 could not (a full disk). dolfinx's
+    XDMFFile destructor closes again, and a failure there is a C++ exception out of a
+    destructor, which aborts the process (seen under mpirun on 0.5.2): so a file that would
+    not close is kept referenced, its destructor never run; the system closes it at exit."""
+    import ctypes
+
+    try:
+        xdmf.close()
+        return True
+    except RuntimeError:
+        _UNCLOSED.append(xdmf)
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(xdmf))    # not even at interpreter exit
+        return False

@@ -18,7 +18,8 @@ deletes every other file under ``fields/`` (the part the kill broke) and rewrite
 The index's time grids each name their own part's mesh: a run resumed on another number of
 processes writes the mesh nodes in another order.
 
-This module imports dolfinx only to write a part (``FieldParts``); the index is plain XML.
+The index is plain XML: only ``FieldParts`` imports dolfinx (through ``compat``, when it
+writes), so ``run_folder``, which imports no dolfinx, may use the rest.
 """
 
 from __future__ import annotations
@@ -149,9 +150,9 @@ class FieldParts:
 
     def write(self, t: float, functions) -> None:
         """Write the functions at time t into the open part (opened, with the mesh, first)."""
-        if self._xdmf is None:
-            from fenics_rolling import compat
+        from fenics_rolling import compat
 
+        if self._xdmf is None:
             path = self.folder / DIRECTORY / f"{self.open_part}.xdmf"
             compat.silence_hdf5_errors()          # a full disk is one line, not a stack
             self._xdmf = compat.open_xdmf(self.comm, str(path), "w")
@@ -177,11 +178,12 @@ class FieldParts:
         it frees the space for run.json to say what happened."""
         if self._xdmf is None:
             return
+        from fenics_rolling import compat
+
         xdmf, self._xdmf, self._times = self._xdmf, None, []
-        try:
-            xdmf.close()
-        except RuntimeError:
-            pass
+        h5 = self.folder / DIRECTORY / f"{self.open_part}.h5"
+        if not compat.close_or_keep_xdmf(xdmf) and self.comm.rank == 0 and h5.exists():
+            os.truncate(h5, 0)        # its blocks go at once, though the file stays open
         if self.comm.rank == 0:
             for ext in (".xdmf", ".h5"):
                 (self.folder / DIRECTORY / f"{self.open_part}{ext}").unlink(missing_ok=True)

@@ -87,7 +87,10 @@ def resume(folder: str, overrides=(), *, progress: bool = True, comm=None) -> in
         if not pathlib.Path(folder).is_dir():
             raise checkpoint.CheckpointError(f"--resume {folder}: no such run folder")
         meta = run_folder.read_json(pathlib.Path(folder) / run_folder.SUMMARY, missing_ok=False)
-        _refuse_running(meta, folder)
+        running = comm.bcast(_still_running(meta) if comm.rank == 0 else None, root=0)
+        if running:
+            raise run_folder.FolderError(f"--resume {folder}: the run there is still going "
+                                         f"(process {running}); stop it first")
         state, fields = checkpoint.load(folder)
         scene = load_scene(None, overrides, data=meta.get("scene", {}))
         checkpoint.check_scene(state, scene, folder)
@@ -103,20 +106,18 @@ def resume(folder: str, overrides=(), *, progress: bool = True, comm=None) -> in
                scene_source=meta.get("scene_source", ""), resume_from=(state, fields, meta))
 
 
-def _refuse_running(meta: dict, folder) -> None:
-    """Refuse to resume a run whose process is still alive on this host (run.json's pid)."""
-    from fenics_rolling.run_folder import FolderError
-
+def _still_running(meta: dict) -> int | None:
+    """The process id of run.json's run if it is still alive on this host (a fenics-rolling
+    process of that id), else None."""
     pid = meta.get("pid")
-    if meta.get("status") != "running" or meta.get("host") != platform.node() or not pid:
-        return
+    if meta.get("status") != "running" or meta.get("host") != platform.node() or not pid \
+            or pid == os.getpid():
+        return None
     try:
         command = pathlib.Path(f"/proc/{int(pid)}/cmdline").read_bytes()
     except (OSError, ValueError):
-        return
-    if b"fenics" in command:
-        raise FolderError(f"--resume {folder}: the run there is still going (process {pid}); "
-                          "stop it first")
+        return None
+    return int(pid) if b"fenics_rolling" in command or b"fenics-rolling" in command else None
 
 
 def _prepare_resume(folder, state, meta, comm) -> str:
@@ -132,9 +133,11 @@ def _prepare_resume(folder, state, meta, comm) -> str:
             if parts is None and (folder / field_parts.INDEX).exists():
                 # a folder of a version that wrote one fields.xdmf + fields.h5: kept aside
                 (folder / field_parts.INDEX).replace(folder / "fields_until_resume.xdmf")
-                notes.append("fields.xdmf renamed fields_until_resume.xdmf")
+                notes.append("the fields written before, in one file of an older layout, are "
+                             "in fields_until_resume.xdmf; the new ones go to fields/")
             dropped = run_folder.prepare_resume(folder, state["lines"], parts or [])
-            answer = ("", ", ".join(notes + ([dropped] if dropped else [])))
+            answer = ("", "; ".join(([f"dropped what the run wrote after it: {dropped}"]
+                                     if dropped else []) + notes))
         except (run_folder.FolderError, OSError) as err:
             answer = (f"--resume {folder}: cannot cut the folder back to its checkpoint: "
                       f"{getattr(err, 'strerror', None) or err}", "")
@@ -143,8 +146,8 @@ def _prepare_resume(folder, state, meta, comm) -> str:
         raise run_folder.FolderError(error)
     step = state["stats"]["steps"]
     if dropped:
-        _say(comm, f"fenics-rolling: resume: dropped what the run wrote after its checkpoint "
-                   f"at step {step} (t = {state['t']:.6g} s): {dropped}")
+        _say(comm, f"fenics-rolling: resume from the checkpoint at step {step} "
+                   f"(t = {state['t']:.6g} s): {dropped}")
     return dropped
 
 

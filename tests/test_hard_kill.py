@@ -192,7 +192,7 @@ def test_killed_three_times_and_resumed_equals_the_uninterrupted_run(reference, 
         _killed(folder, steps)
     done = _run("--resume", str(folder))
     assert done.returncode == 0, done.stderr
-    dropped = [line for line in done.stdout.splitlines() if "resume: dropped" in line]
+    dropped = [line for line in done.stdout.splitlines() if "dropped what the run" in line]
     assert len(dropped) == 1 and all(name in dropped[0] for name in seen), (seen, dropped)
     assert not any((folder / name).exists() for name in TMPS)
     listed = {p["name"] for p in checkpoint.load(folder)[0]["field_parts"]}
@@ -225,8 +225,12 @@ def test_under_mpirun_a_killed_rank_and_a_killed_launcher(reference, tmp_path):
     _killed(folder, steps)
     proc = _start("--resume", str(folder), ranks=2)
     assert _kill_when(proc, lambda: sum(r[1] == "drive" for r in _rows(folder)) >= 5)
-    time.sleep(1.0)                                     # no orphaned rank writes on
-    assert subprocess.run(["pgrep", "-f", f"resume {folder}"]).returncode == 1
+    # the ranks lose their launcher and end on their own, within a few seconds (until then
+    # a resume is refused: run.json's process is alive); no orphan runs on
+    waited = time.monotonic()
+    while subprocess.run(["pgrep", "-f", f"resume {folder}"]).returncode == 0:
+        assert time.monotonic() - waited < 60, "orphaned ranks run on"
+        time.sleep(0.1)
     _killed(folder, steps)
     done = _run("--resume", str(folder))
     assert done.returncode == 0, done.stderr
@@ -240,22 +244,29 @@ def _mount(where: pathlib.Path, size: int) -> bool:
                           capture_output=True).returncode == 0
 
 
+@pytest.mark.parametrize("ranks", [1, 2])
 def test_a_full_disk_stops_the_run_in_one_line_and_it_resumes_once_there_is_room(
-        reference, tmp_path):
+        reference, tmp_path, ranks):
     """The run writes into a tmpfs of half the reference folder's size: it stops with the one
     line of a full disk and exit status 4, no temporary file left, run.json saying "disk full"
     and every listed field readable; the tmpfs made larger, run --resume finishes it and it
-    equals the uninterrupted run."""
+    equals the uninterrupted run. Serially and under mpirun -n 2 (where HDF5 cannot close the
+    part it was writing: dolfinx's destructor would abort, ``compat.close_or_keep_xdmf``)."""
     where = tmp_path / "small"
     size = sum(f.stat().st_size for f in reference.rglob("*") if f.is_file()) // 2
     if os.geteuid() != 0 or not _mount(where, size):
         pytest.skip("cannot mount a tmpfs here (needs root)")
     try:
         folder = where / "run"
-        full = _run("--out", str(folder), *ARGS)
-        assert full.returncode == EXIT_DISK_FULL == 4
-        lines = full.stderr.strip().splitlines()      # no HDF5 error stack (compat)
+        full = _run("--out", str(folder), *ARGS, ranks=ranks)
+        assert full.returncode == EXIT_DISK_FULL == 4, full.stderr
+        # one line of ours, no traceback and no HDF5 error stack (compat.silence_hdf5_errors);
+        # under mpirun the launcher adds its own banner on the exit status
+        lines = [line for line in full.stderr.splitlines() if "fenics-rolling" in line]
         assert len(lines) == 1 and FULL.fullmatch(lines[0]), full.stderr
+        assert "Traceback" not in full.stderr and "HDF5" not in full.stderr, full.stderr
+        if ranks == 1:
+            assert full.stderr.strip() == lines[0]
         assert FULL.fullmatch(lines[0]).group(3) == str(folder)
         assert not [f for f in folder.rglob("*tmp*")]
         meta = _meta(folder)
