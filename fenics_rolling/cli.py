@@ -16,7 +16,8 @@ PETSc options as ``run`` does. ``advise`` recommends the cheapest model that mee
 targets on the scene (``fenics_rolling.advise``, its own exit statuses).
 
 Exit status: 0 completed, 2 bad input (one line on stderr, no traceback), 3 diverged,
-4 no space left on the device, 130 interrupted (Ctrl-C / SIGTERM). Works under ``mpirun -n N``; only rank 0 prints.
+4 no space left on the device, 130 interrupted (Ctrl-C / SIGTERM). Works under
+``mpirun -n N``; only rank 0 prints.
 """
 
 from __future__ import annotations
