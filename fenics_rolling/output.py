@@ -233,7 +233,9 @@ class RunOutput:
             try:
                 self.fields.write(t, functions)
             except RuntimeError:
-                if not _device_full(self.folder):
+                # a write needs at most the fields' global size (vectors padded to 3D)
+                size = 2 * self.comm.size * sum(f.x.array.nbytes for f in functions)
+                if not _device_full(self.folder, size):
                     raise
                 self.full = str(self.folder / field_parts.DIRECTORY
                                 / f"{self.fields.open_part}.h5")
@@ -300,10 +302,10 @@ def _write_rows(file, rows) -> None:
     file.flush()
 
 
-def _device_full(folder: pathlib.Path) -> bool:
-    """Whether the device of ``folder`` has (almost) no space left: what a failed HDF5 write
-    means when it says no more (dolfinx raises a RuntimeError without the errno)."""
-    return shutil.disk_usage(folder).free < 1 << 20
+def _device_full(folder: pathlib.Path, size: int = 0) -> bool:
+    """Whether the device of ``folder`` has less than ``size`` bytes (at least 1 MB) left: what
+    a failed HDF5 write means then (dolfinx raises a RuntimeError without the errno)."""
+    return shutil.disk_usage(folder).free < max(size, 1 << 20)
 
 
 def _json_default(value):
