@@ -208,9 +208,10 @@ def test_killed_three_times_and_resumed_equals_the_uninterrupted_run(reference, 
 
 def test_under_mpirun_a_killed_rank_and_a_killed_launcher(reference, tmp_path):
     """mpirun -n 2: one rank SIGKILLed in the settle (the launcher then ends the other), resumed
-    on 2 ranks and the launcher SIGKILLed in the drive (its ranks end with it), then resumed
-    serially: the run equals the serial uninterrupted one (to 1e-9 of the scales: sums in
-    another order) and the fields of both partitions read back onto one mesh."""
+    on 2 ranks and the launcher alone SIGKILLed in the drive (its ranks end soon, or finish
+    the run), then resumed serially if it did not finish: the
+    run equals the serial uninterrupted one (to 1e-9 of the scales: sums in another order)
+    and the fields of both partitions read back onto one mesh."""
     folder = tmp_path / "mpi"
     steps: list[int] = []
     proc = _start("--out", str(folder), *ARGS, ranks=2)
@@ -225,16 +226,23 @@ def test_under_mpirun_a_killed_rank_and_a_killed_launcher(reference, tmp_path):
     _killed(folder, steps)
     proc = _start("--resume", str(folder), ranks=2)
     assert _kill_when(proc, lambda: sum(r[1] == "drive" for r in _rows(folder)) >= 5)
-    # the ranks lose their launcher and end on their own, within a few seconds (until then
-    # a resume is refused: run.json's process is alive); no orphan runs on
+    # the ranks, orphaned, either end within seconds or run on to the end (Open MPI 4.1 does
+    # either; a resume meanwhile is refused, see test_a_folder_that_cannot_be_resumed...)
     waited = time.monotonic()
     while subprocess.run(["pgrep", "-f", f"resume {folder}"]).returncode == 0:
-        assert time.monotonic() - waited < 60, "orphaned ranks run on"
+        assert time.monotonic() - waited < 120, "orphaned ranks run on"
         time.sleep(0.1)
-    _killed(folder, steps)
-    done = _run("--resume", str(folder))
-    assert done.returncode == 0, done.stderr
-    assert [r["step"] for r in _meta(folder)["resumed"]] == steps
+    after = _meta(folder)["status"]
+    print(f"launcher killed: its ranks left the run {after}")
+    assert after in ("running", "completed")
+    if after == "running":
+        _killed(folder, steps)
+        done = _run("--resume", str(folder))
+        assert done.returncode == 0, done.stderr
+    meta = _meta(folder)
+    assert meta["status"] == "completed"
+    resumed = [r["step"] for r in meta["resumed"]]
+    assert resumed == steps
     assert_same_run(folder, reference)
 
 
@@ -282,21 +290,32 @@ def test_a_full_disk_stops_the_run_in_one_line_and_it_resumes_once_there_is_room
 
 
 def test_a_folder_that_cannot_be_resumed_gets_one_line(reference, tmp_path):
-    """A CSV file shorter than its checkpoint knew, or a field part the checkpoint holds gone:
+    """A CSV file shorter than its checkpoint knew, a field part the checkpoint holds gone, or
+    the run still going (run.json's process alive: an orphaned rank of a killed launcher):
     one line, exit status 2, no traceback, nothing changed."""
-    for broken in ("timeseries", "part"):
-        folder = tmp_path / broken
-        shutil.copytree(reference, folder)
-        if broken == "timeseries":
-            (folder / "timeseries.csv").write_text("t\n0\n")
-        else:
-            (folder / field_parts.DIRECTORY / "part_0001.h5").unlink()
-        before = sorted((p.name, p.stat().st_size) for p in folder.rglob("*"))
-        refused = _run("--resume", str(folder))
-        assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1, \
-            refused.stderr
-        assert "the run cannot be resumed" in refused.stderr
-        assert sorted((p.name, p.stat().st_size) for p in folder.rglob("*")) == before
+    still = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)",
+                              "fenics_rolling"])        # a process named like a run
+    try:
+        for broken in ("timeseries", "part", "running"):
+            folder = tmp_path / broken
+            shutil.copytree(reference, folder)
+            if broken == "timeseries":
+                (folder / "timeseries.csv").write_text("t\n0\n")
+            elif broken == "part":
+                (folder / field_parts.DIRECTORY / "part_0001.h5").unlink()
+            else:
+                meta = dict(_meta(folder), status="running", pid=still.pid)
+                (folder / run_folder.SUMMARY).write_text(json.dumps(meta))
+            before = sorted((p.name, p.stat().st_size) for p in folder.rglob("*"))
+            refused = _run("--resume", str(folder))
+            assert refused.returncode == 2 and len(refused.stderr.strip().splitlines()) == 1, \
+                refused.stderr
+            assert ("the run there is still going" if broken == "running" else
+                    "the run cannot be resumed") in refused.stderr
+            assert sorted((p.name, p.stat().st_size) for p in folder.rglob("*")) == before
+    finally:
+        still.kill()
+        still.wait()
 
 
 def test_a_full_disk_while_writing_run_json_leaves_the_previous_one(tmp_path, monkeypatch):
