@@ -165,8 +165,8 @@ class FieldParts:
         """Close the open part, if any, and list it in the index (collective)."""
         if self._xdmf is None:
             return
-        xdmf, self._xdmf = self._xdmf, None
-        xdmf.close()
+        self._xdmf.close()          # if this fails (a full disk), ``abandon`` has it still
+        self._xdmf = None
         self.parts.append({"name": self.open_part, "times": self._times})
         self._times = []
         if self.comm.rank == 0:
