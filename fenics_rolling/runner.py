@@ -208,8 +208,15 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
                                                  record_checkpoint))
         if state is not None:
             checkpoint.restore(sim, *resume_from[:2])
+            # run.json knows also the resumes killed before their first checkpoint
+            earlier = resume_from[2].get("resumed") or []
+            if len(earlier) >= len(sim.resumes) - 1:
+                sim.resumes[:-1] = earlier
             sim.resumes[-1].update(previous_status=resume_from[2].get("status", "unknown"),
                                    dropped=dropped)
+            # until its first checkpoint, a resumed run resumes from the same one
+            meta["checkpoint"] = {"step": sim.stats["steps"], "t": sim.t, "phase": sim.phase}
+            meta["resumed"] = list(sim.resumes)
             _say(comm, f"fenics-rolling: resuming {folder}/ at t = {sim.t:.6g} s "
                        f"(step {sim.stats['steps']}, {sim.phase})")
         meta["dofs"] = problem.num_dofs
