@@ -140,6 +140,9 @@ def nodal_facet_metadata(gdim: int, degree: int) -> dict:
             "quadrature_points": points, "quadrature_weights": weights}
 
 
+_HDF5_SILENCED = False
+
+
 def silence_hdf5_errors() -> None:
     """Stop the HDF5 libraries loaded in this process (dolfinx's, h5py's) printing their error
     stack to stderr: dolfinx still raises its RuntimeError, and a full disk is said in one line
@@ -147,6 +150,10 @@ def silence_hdf5_errors() -> None:
     .so.310 on Debian 13); a system without /proc keeps the stacks."""
     import ctypes
 
+    global _HDF5_SILENCED
+    if _HDF5_SILENCED:
+        return
+    _HDF5_SILENCED = True
     try:
         with open("/proc/self/maps") as maps:
             paths = {line.split()[-1] for line in maps if "/libhdf5" in line
