@@ -47,9 +47,11 @@ def _command(*args, ranks=1):
     return (["mpirun", "-n", str(ranks)] if ranks > 1 else []) + command
 
 
-def _start(*args, ranks=1):
+def _start(*args, ranks=1, nice=0):
+    """The run as a process; ``nice``: at a lower priority than the test's polling."""
     return subprocess.Popen(_command(*args, ranks=ranks), env=MPI_ENV, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=(lambda: os.nice(nice)) if nice else None)
 
 
 def _run(*args, ranks=1):
@@ -105,10 +107,12 @@ def _assert_fields_readable(folder):
 
 
 def _killed(folder, checkpoint_steps):
-    """After a kill: run.json says running, at its last checkpoint; the fields read back."""
+    """After a kill: run.json says running, at the last checkpoint (or the one before: run.json
+    follows the checkpoint, a kill may fall between the two); the fields read back."""
     meta = _meta(folder)
     assert meta["status"] == "running", meta["status"]
-    step = meta["checkpoint"]["step"]
+    step = checkpoint.load(folder)[0]["stats"]["steps"]
+    assert step - meta["checkpoint"]["step"] in (0, 8)
     assert step % 8 == 0 and step <= len(_rows(folder)) - 1
     checkpoint_steps.append(step)
     _assert_fields_readable(folder)
@@ -194,7 +198,7 @@ def test_killed_three_times_and_resumed_equals_the_uninterrupted_run(reference, 
                 return series.stat().st_size > max(size, late)
             return series.stat().st_size > size
 
-        proc = _start("--resume", str(folder))
+        proc = _start("--resume", str(folder), nice=10)
         assert _kill_when(proc, ready, tight=True)
         seen = [name for name in TMPS if (folder / name).exists()]   # still: the kill hit it
         _killed(folder, steps)
