@@ -220,3 +220,52 @@ def nodal_facet_metadata(gdim: int, degree: int) -> dict:
     points, weights = NODAL_RULES[("interval" if gdim == 2 else "triangle", degree)]
     return {"quadrature_rule": "custom", "quadrature_degree": degree,
             "quadrature_points": points, "quadrature_weights": weights}
+
+
+_HDF5_SILENCED = False
+
+
+def silence_hdf5_errors() -> None:
+    """Stop the HDF5 libraries loaded in this process (dolfinx's, h5py's) printing their error
+    stack to stderr: dolfinx still raises its RuntimeError, and a full disk is said in one line
+    (``output.DiskFull``). Found in /proc/self/maps by name (libhdf5_openmpi.so.103 on Debian 12,
+    .so.310 on Debian 13); a system without /proc keeps the stacks."""
+    import ctypes
+
+    global _HDF5_SILENCED
+    if _HDF5_SILENCED:
+        return
+    _HDF5_SILENCED = True
+    try:
+        with open("/proc/self/maps") as maps:
+            paths = {line.split()[-1] for line in maps if "/libhdf5" in line
+                     and "_hl" not in line.rsplit("/", 1)[-1]}
+    except OSError:
+        return
+    for path in sorted(paths):
+        try:
+            library = ctypes.CDLL(path)
+            library.H5Eset_auto2.argtypes = [ctypes.c_int64, ctypes.c_void_p, ctypes.c_void_p]
+            library.H5Eset_auto2(0, None, None)        # H5E_DEFAULT: the default error stack
+        except (OSError, AttributeError):
+            pass
+
+
+#: XDMF files whose close failed (a full disk): kept, see ``close_or_keep_xdmf``
+_UNCLOSED: list = []
+
+
+def close_or_keep_xdmf(xdmf) -> bool:
+    """Close an XDMF file (collective); False if HDF5 could not (a full disk). dolfinx's
+    XDMFFile destructor closes again, and a failure there is a C++ exception out of a
+    destructor, which aborts the process (seen under mpirun on 0.5.2): so a file that would
+    not close is kept referenced, its destructor never run; the system closes it at exit."""
+    import ctypes
+
+    try:
+        xdmf.close()
+        return True
+    except RuntimeError:
+        _UNCLOSED.append(xdmf)
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(xdmf))    # not even at interpreter exit
+        return False
