@@ -11,7 +11,8 @@ F_T, F_N, μ̄ = F_T/F_N, s̄ and the speed; in 3D the lateral force and slip; f
 of width, like the scene's loads), or the axle's travel z̄₁(end) - z̄₁(start of the drive).
 
 **Calibration.** The advisor runs the scene itself, shortened to a calibration drive
-(``--calibration-time``, default min(drive, 0.2 s)) after its full settle, as separate
+(``--calibration-time``, default min(drive, max(0.2 s, the ramp plus three periods of the
+slowest mode))) after its full settle, as separate
 ``fenics-rolling run`` processes (``study.run_case``, serial, one at a time unless ``--jobs``
 says more: the costs are compared, so they are best measured alone):
 
@@ -27,12 +28,22 @@ says more: the costs are compared, so they are best measured alone):
   own level, and the co-rotational kind on the coarse one.
 
 **Error estimates.** For each quantity, the nonlinear ladder gives Richardson's extrapolation
-Q* and the observed order p (Q_k = Q* + C h_k^p, p solved from the three levels and held to
-[``ORDER_MIN``, ``ORDER_MAX``]; with two levels, or where the differences do not shrink (not
-yet asymptotic), p = ``ORDER_ASSUMED``, the order the work-precision and regularisation studies
-measured for the friction-dominated quantities, and Q* is that of the two finest levels). Its
+Q* and the observed order p (Q_k = Q* + C h_k^p, p solved from the three levels, at most
+``ORDER_MAX``; with two levels, or where the differences do not shrink (not yet asymptotic),
+p = ``ORDER_ASSUMED``, the order the work-precision and regularisation studies measured for the
+friction-dominated quantities, and Q* is that of the two finest levels; ``advise_ladder``). Its
 uncertainty u* = |Q* - Q_finest|; a run's estimated error is |Q - Q*| + u*, which bounds the
-true error when the extrapolation is at least as close as the finest run. A candidate that was
+true error when the extrapolation is at least as close as the finest run. The quantities are
+time means over a window of at least three periods of the slowest mode the drive excites
+(``--slowest-mode``, default 16 Hz, the default scene's pitch) after the load ramp; the default
+calibration drive is lengthened to give it. The errors of the accumulated quantities (z1, the
+speed) are scaled by drive / calibration time, to the full drive.
+
+**Cannot tell.** The estimate bounds nothing where the order is not observed, is below
+``ORDER_MIN``, the ladder has two levels, a level is less than 1.5 times coarser than the next,
+or the window is too short (``advise_ladder.doubt``). A target on such a quantity is marked
+met by no candidate: the table says "cannot tell" and why, and the advice is the finest
+nonlinear level, with exit status 1. A candidate that was
 not run (a linearised kind on another level, 3D on a finer one) adds the model's difference
 measured on a level where both ran to the nonlinear level's estimate, and has its cost scaled
 from the runs (``predicted`` in advice.json).
@@ -58,9 +69,9 @@ its errors, cost, verdict and reasons, the advice's own wall time), ``advised.to
 with the advised configuration, ready for ``fenics-rolling run``) and ``calibration/<case>/``
 (the runs' folders, reused by ``--reuse``). A table goes to the terminal.
 
-Exit status: 0 advised (a candidate meets every target), 1 no candidate meets them (the most
-accurate one is written, marked so), 2 bad input (one line on stderr), 3 a calibration run
-that the estimates need failed. It imports no dolfinx.
+Exit status: 0 advised (a candidate meets every target), 1 no candidate meets them, or the
+calibration cannot tell (the most accurate one is written, marked so), 2 bad input (one line
+on stderr), 3 a calibration run that the estimates need failed. It imports no dolfinx.
 """
 
 from __future__ import annotations
@@ -77,6 +88,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from fenics_rolling import run_folder, study
+from fenics_rolling.advise_ladder import (  # noqa: F401 (the advisor's names)
+    ACCUMULATED, ORDER_ASSUMED, ORDER_MAX, ORDER_MIN, SLOWEST_MODE_HZ, WINDOW, doubt,
+    extrapolate, growth, window_doubt, window_start)
+from fenics_rolling.advise_ladder import calibration_time as default_calibration_time
 from fenics_rolling.scene import MODEL_KINDS, Scene, SceneError, load_scene, scene_to_toml
 from fenics_rolling.study_measures import time_mean
 
@@ -95,12 +110,8 @@ QUANTITIES = {
 FORCES = ("tangential_force", "normal_force", "lateral_force")
 #: The quantities that only a 3D run has (a scene with a lateral force).
 LATERAL = ("lateral_force", "lateral_slip")
-#: The quantities are time means over this last fraction of the drive.
-WINDOW = 0.25
 #: Mesh and step factors of the calibration ladder, coarse to fine (the scene's is 1).
 LADDER = (2.0, 1.0, 0.5)
-#: The bounds of the observed order, and the order taken where it cannot be observed.
-ORDER_MIN, ORDER_MAX, ORDER_ASSUMED = 0.5, 2.0, 1.0
 #: Steps per period of a forced vibration that a step must give.
 STEPS_PER_PERIOD = 20
 #: The calibration drive when --calibration-time is not given: min(drive_time, this) (s).
@@ -160,9 +171,12 @@ class Target:
 
 
 # -- measuring a run ---------------------------------------------------------------------------
-def measure(case: study.Case, width: float) -> dict[str, float]:
+def measure(case: study.Case, width: float, ramp: float = 0.0,
+            slowest_hz: float = SLOWEST_MODE_HZ) -> dict[str, float]:
     """The quantities of a finished run (nan where it did not finish): time means over the
-    drive's last ``WINDOW``, forces divided by ``width`` (the run's own basis: 1 in 2D)."""
+    drive's last ``WINDOW``, or its last periods of the slowest mode, after the ramp
+    (``advise_ladder.window_start``), forces divided by ``width`` (the run's own basis: 1 in
+    2D)."""
     values = {}
     tau, _ = case.drive("t") if case.completed else (np.zeros(0), None)
     if len(tau) < 2:
@@ -176,7 +190,8 @@ def measure(case: study.Case, width: float) -> dict[str, float]:
         if column not in case.series:            # a 2D run's lateral quantities
             values[name] = math.nan
             continue
-        value = time_mean(tau, case.drive(column)[1], (1.0 - WINDOW) * end, end)
+        start = window_start(end, ramp, slowest_hz)
+        value = time_mean(tau, case.drive(column)[1], start, end)
         values[name] = value / width if name in FORCES else value
     return values
 
@@ -189,36 +204,6 @@ def run_cost(case: study.Case, simulated: float, target: float) -> tuple[float, 
     mesh = case.timing("mesh")
     rate = (total - mesh - case.timing("jit_and_setup")) / simulated
     return rate, mesh + rate * target
-
-
-# -- Richardson's estimate ---------------------------------------------------------------------
-def extrapolate(h: Sequence[float], q: Sequence[float]) -> tuple[float, float, float, bool]:
-    """(Q*, p, u*, observed) from values q on levels h (coarse to fine, 2 or 3 of them), with
-    Q_k = Q* + C h_k^p: p solved from three levels where their differences have one sign and
-    shrink as h^p does for a p in (0.05, 8), then held to [ORDER_MIN, ORDER_MAX]; else
-    ORDER_ASSUMED (``observed`` False). Q* and u* from the finest two with that p."""
-    h, q = [float(x) for x in h], [float(x) for x in q]
-    if not all(math.isfinite(x) for x in q):
-        return math.nan, math.nan, math.nan, False
-    p, observed = ORDER_ASSUMED, False
-    if len(q) == 3:
-        d01, d12 = q[1] - q[0], q[2] - q[1]
-        if d12 == 0.0:
-            return q[2], ORDER_MAX, 0.0, True
-        ratio = d01 / d12
-        if ratio > 0.0:                     # same sign: solve for p by bisection
-            def excess(p):
-                return (h[0]**p - h[1]**p) / (h[1]**p - h[2]**p) - ratio
-            lo, hi = 0.05, 8.0
-            if excess(lo) < 0.0 < excess(hi):
-                for _ in range(80):
-                    mid = 0.5 * (lo + hi)
-                    lo, hi = (mid, hi) if excess(mid) < 0.0 else (lo, mid)
-                p, observed = min(max(0.5 * (lo + hi), ORDER_MIN), ORDER_MAX), True
-    (ha, hb), (qa, qb) = h[-2:], q[-2:]
-    c = (qa - qb) / (ha**p - hb**p)
-    star = qb - c * hb**p
-    return star, p, abs(star - qb), observed
 
 
 # -- the plan ----------------------------------------------------------------------------------
@@ -239,8 +224,10 @@ class Config:
 class Plan:
     """The calibration cases of a scene and the overrides of every configuration."""
 
-    def __init__(self, scene: Scene, calibration_time: float):
+    def __init__(self, scene: Scene, calibration_time: float,
+                 slowest_hz: float = SLOWEST_MODE_HZ):
         self.scene, self.calibration_time = scene, calibration_time
+        self.slowest_hz = slowest_hz
         w, mesh, loads = scene.wheel, scene.mesh, scene.loads
         self.max_size = 0.5 * (w.outer_radius - w.hub_radius)
         self.lateral = loads.lateral_force != 0.0
@@ -324,7 +311,8 @@ def analyse(plan: Plan, cases: dict[str, study.Case], targets: Sequence[Target],
         rate, wall = (run_cost(case, simulated, full) if case.completed
                       else (math.nan, math.nan))
         runs[name] = dict(config=dataclasses.asdict(config), status=case.status,
-                          values=measure(case, width), seconds_per_simulated_second=rate,
+                          values=measure(case, width, sc.loads.ramp_time, plan.slowest_hz),
+                          seconds_per_simulated_second=rate,
                           predicted_wall_time=wall, calibration_wall_time=case.timing("total"),
                           warnings=list(case.summary.get("warnings", [])),
                           validity_angle=case.summary.get("validity_angle"),
@@ -337,9 +325,13 @@ def analyse(plan: Plan, cases: dict[str, study.Case], targets: Sequence[Target],
                            f"{runs[failed[0]]['error']}")
     h = [configs[n].factor for n in ladder]
     reference = {}
+    short = window_doubt(plan.calibration_time, sc.loads.ramp_time, plan.slowest_hz)
     for q in QUANTITIES:
-        star, p, u, observed = extrapolate(h, [runs[n]["values"][q] for n in ladder])
-        reference[q] = dict(value=star, order=p, observed=observed, uncertainty=u)
+        values = [runs[n]["values"][q] for n in ladder]
+        star, p, u, observed = extrapolate(h, values)
+        reference[q] = dict(value=star, order=p, observed=observed, uncertainty=u,
+                            doubt=doubt(h, values, short),
+                            growth=growth(q, sc.time.drive_time, plan.calibration_time))
 
     def estimate(values: dict) -> dict:
         return {q: abs(values[q] - reference[q]["value"]) + reference[q]["uncertainty"]
@@ -397,9 +389,13 @@ def analyse(plan: Plan, cases: dict[str, study.Case], targets: Sequence[Target],
         for aspect in fixed:
             if config[aspect] not in ("any", own_config[aspect]):
                 c["reasons"].append(f"the scene's {aspect} is held (--fix {aspect})")
-    for c in candidates:
+    for c in candidates:           # accumulated quantities: to the full drive
+        c["errors"] = {q: e * reference[q]["growth"] for q, e in c["errors"].items()}
         c["allowed"] = {t.quantity: t.allowed(reference[t.quantity]["value"]) for t in targets}
-        c["meets"] = all(c["errors"][t.quantity] <= c["allowed"][t.quantity] for t in targets)
+        c["within"] = all(c["errors"][t.quantity] <= c["allowed"][t.quantity] for t in targets)
+        c["cannot_tell"] = sorted({reference[t.quantity]["doubt"] for t in targets
+                                   if reference[t.quantity]["doubt"]})
+        c["meets"] = c["within"] and not c["cannot_tell"]
     eligible = [c for c in candidates if not c["reasons"] and math.isfinite(
         c["predicted_wall_time"])]
     meeting = [c for c in eligible if c["meets"]]
@@ -415,9 +411,24 @@ def analyse(plan: Plan, cases: dict[str, study.Case], targets: Sequence[Target],
                             and all(math.isfinite(c["errors"][t.quantity]) for t in targets)]
         if not pool:
             raise RuntimeError("no calibration run of a candidate completed")
-        chosen, met = min(pool, key=worst), False
+        # where the ladder cannot vouch for its estimates, the most accurate by construction:
+        # the finest nonlinear level (of the scene's degree and dimension) that no rule rejects
+        finest_ladder = [c for c in pool if c["config"]["kind"] == "nonlinear"
+                         and c["config"]["degree"] == d0 and c["config"]["dim"] == dim]
+        doubtful = any(reference[t.quantity]["doubt"] for t in targets)
+        chosen = (min(finest_ladder, key=lambda c: c["config"]["factor"])
+                  if doubtful and finest_ladder else min(pool, key=worst))
+        met = False
     finest = max(r["predicted_wall_time"] for r in nonlinear.values())
-    notes = [f"{t}: the quantity's value {reference[t.quantity]['value']:.3g} is not resolved "
+    untold = {str(t): reference[t.quantity]["doubt"] for t in targets
+              if reference[t.quantity]["doubt"]}
+    notes = [f"{t}: cannot tell whether any candidate meets it: {why}"
+             for t, why in untold.items()]
+    notes += [f"{q}: accumulates over the drive; its estimated errors are scaled by "
+              f"drive / calibration = {reference[q]['growth']:.3g} (assumed: the error grows "
+              "at most linearly with the drive's time)"
+              for q in sorted({t.quantity for t in targets}) if reference[q]["growth"] > 1.0]
+    notes += [f"{t}: the quantity's value {reference[t.quantity]['value']:.3g} is not resolved "
              f"by the calibration (its uncertainty {reference[t.quantity]['uncertainty']:.3g} "
              "is as large); give an absolute tolerance"
              for t in targets if t.relative and not abs(reference[t.quantity]["value"])
@@ -428,6 +439,9 @@ def analyse(plan: Plan, cases: dict[str, study.Case], targets: Sequence[Target],
                                  wall_time=sum(r["calibration_wall_time"] for r in runs.values()
                                                if math.isfinite(r["calibration_wall_time"]))),
                 reference=reference, candidates=candidates, advised=chosen["name"], met=met,
+                cannot_tell=untold, slowest_mode_hz=plan.slowest_hz,
+                window=[window_start(plan.calibration_time, sc.loads.ramp_time,
+                                     plan.slowest_hz), plan.calibration_time],
                 notes=notes,
                 full_rotation=rotation, own_level_wall_time=own["predicted_wall_time"],
                 finest_wall_time=finest)
@@ -555,6 +569,10 @@ def _parser() -> _Parser:
     parser.add_argument("--calibration-time", type=float, default=None,
                         help=f"the calibration runs' drive (s; default min(drive, "
                              f"{CALIBRATION_TIME:g}))")
+    parser.add_argument("--slowest-mode", type=float, default=SLOWEST_MODE_HZ,
+                        help="the slowest mode the drive excites (Hz; default "
+                             f"{SLOWEST_MODE_HZ:g}, the default scene's pitch): the averaging "
+                             "window spans 3 of its periods")
     parser.add_argument("--jobs", type=int, default=1,
                         help="calibration runs at a time (serial each; default 1: more share "
                              "the cores, and the costs compared are then measured under "
@@ -600,13 +618,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         except SceneError as err:
             raise AdviceError(f"scene error: {err}") from None
         drive = scene.time.drive_time
-        ct = (min(drive, CALIBRATION_TIME) if args.calibration_time is None
-              else args.calibration_time)
+        if not (math.isfinite(args.slowest_mode) and args.slowest_mode > 0.0):
+            raise AdviceError(f"--slowest-mode {args.slowest_mode:g}: must be a frequency "
+                              "> 0 (Hz)")
+        ct = (default_calibration_time(drive, scene.loads.ramp_time, CALIBRATION_TIME,
+                                       args.slowest_mode)
+              if args.calibration_time is None else args.calibration_time)
         if not (math.isfinite(ct) and 0.0 < ct <= drive):
             raise AdviceError(f"--calibration-time {ct:g}: must be > 0 and <= time.drive_time "
                               f"({drive:g} s)" if args.calibration_time is not None else
                               "time.drive_time = 0: the advice needs a drive to measure")
-        plan = Plan(scene, ct)
+        plan = Plan(scene, ct, args.slowest_mode)
         for t in targets:
             if t.quantity in LATERAL and not plan.lateral:
                 raise AdviceError(f"--target {t}: {t.quantity} is the lateral motion's, and "
@@ -656,7 +678,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     advised = load_scene(args.scene, [*args.set, *advice["advised_overrides"]], notes=[])
     (out / "advice.json").write_text(json.dumps(study.finite(advice), indent=1) + "\n")
     header = (f"# advised by fenics-rolling advise for {', '.join(map(str, targets))} on "
-              f"{advice['scene']}: {config.name}\n# ({'meets every target' if advice['met'] else 'MEETS NOT EVERY TARGET: the most accurate candidate'}"
+              f"{advice['scene']}: {config.name}\n# ({_status(advice)}"
               f"; predicted {chosen['predicted_wall_time']:.3g} s serially; advice.json)\n")
     (out / "advised.toml").write_text(header + scene_to_toml(advised))
     _table(advice, targets)
@@ -679,7 +701,8 @@ def _table(advice: dict, targets: Sequence[Target]) -> None:
             cells.append(f"{err:10.3g} ({err / allowed:6.2f} x tol)" if math.isfinite(err)
                          else f"{'-':>28s}")
         verdict = ("rejected: " + "; ".join(c["reasons"]) if c["reasons"] else
-                   "meets" if c["meets"] else "misses")
+                   "meets" if c["meets"] else
+                   "cannot tell: " + "; ".join(c["cannot_tell"]) if c["within"] else "misses")
         mark = "*" if c["name"] == advice["advised"] else " "
         how = "run" if c["measured"] else "predicted" if c["config"]["kind"] != "any" else ""
         _say(f"{mark}{c['name']:<31s}" + "".join(f"{x:>28s}" for x in cells)
@@ -688,7 +711,7 @@ def _table(advice: dict, targets: Sequence[Target]) -> None:
     wall = chosen["predicted_wall_time"]
     _say()
     _say(f"advised: {advice['advised']}"
-         + ("" if advice["met"] else " (no candidate meets every target: the closest)")
+         + ("" if advice["met"] else f" ({_status(advice)})")
          + f"; its full run {wall:.3g} s serially (predicted), "
          f"{wall / advice['finest_wall_time']:.2g} of the finest calibration level's "
          f"{advice['finest_wall_time']:.3g} s; the scene's own configuration "
@@ -706,3 +729,13 @@ def _table(advice: dict, targets: Sequence[Target]) -> None:
 
 def _nan_last(value: float) -> float:
     return value if math.isfinite(value) else math.inf
+
+
+def _status(advice: dict) -> str:
+    """The advice's verdict in a few words."""
+    if advice["met"]:
+        return "meets every target"
+    if advice.get("cannot_tell"):
+        return ("CANNOT TELL whether a candidate meets "
+                + ", ".join(advice["cannot_tell"]) + ": the most accurate candidate")
+    return "MEETS NOT EVERY TARGET: the most accurate candidate"

@@ -64,7 +64,8 @@ def check(name: str, out: pathlib.Path, reuse: bool = False) -> dict:
         print(f"  {name} {role}: {case.status}, {case.timing('total'):.1f} s", flush=True)
         dim = int(case.summary.get("scene", {}).get("mesh", {}).get("dim", 2))
         return dict(status=case.status, wall_time=case.timing("total"),
-                    values=advise.measure(case, width if dim == 3 else 1.0),
+                    values=advise.measure(case, width if dim == 3 else 1.0,
+                                          scene.loads.ramp_time),
                     overrides=overrides)
 
     results, fine = {}, None

@@ -94,6 +94,12 @@ def test_richardson_without_an_observable_order_assumes_one():
 
 
 # -- the rules, on made-up runs ----------------------------------------------------------------
+#: The made-up runs hold their values constant over a 0.1 s drive after the 0.05 s ramp: a
+#: slowest mode of 60 Hz puts three of its periods in that window, so that the window itself
+#: is no reason to doubt them (``advise_ladder.window_doubt``).
+MADE_UP_MODE = 60.0
+
+
 def fake_case(values: dict, rate: float, tmp: pathlib.Path, warnings=()) -> study.Case:
     """A completed run whose drive (0.1 s) holds the quantities ``values`` constant (z1 rising
     linearly by values["z1"]) and that took ``rate`` s per simulated second."""
@@ -134,7 +140,7 @@ def test_a_scene_with_a_lateral_force_is_never_advised_2d(tmp_path):
     """2D cannot carry a lateral axle force: the plan calibrates 3D only, and the 2D
     candidate is rejected with that reason, whatever the targets."""
     scene = load_scene(ROOT / "demos/scenes/lateral_3d.toml")
-    plan = advise.Plan(scene, 0.1)
+    plan = advise.Plan(scene, 0.1, MADE_UP_MODE)
     assert {c.dim for c in plan.cases().values()} == {3}
     cases = made_up(plan, tmp_path, scene.wheel.width)
     for text in ("speed=50%", "speed=0.1%", "friction_ratio=2%"):
@@ -151,7 +157,7 @@ def test_a_free_sided_tyre_is_advised_2d_only_where_plane_strain_is_close_enough
     cheaper 2D model is advised, for 1.4 % the 3D one on the fine level (its estimate, the 2D
     ladder's discretisation error there, 1 %, meets it where 2D's 1 % + 2 % does not)."""
     scene = load_scene(None, ["mesh.dim=3", "wheel.width=0.1", "time.drive_time=0.1"])
-    plan = advise.Plan(scene, 0.1)
+    plan = advise.Plan(scene, 0.1, MADE_UP_MODE)
     dims = [c.dim for c in plan.cases().values()]
     assert dims.count(3) == 1 and dims.count(2) >= 5
     cases = made_up(plan, tmp_path, 0.1, solid=0.02)
@@ -168,7 +174,7 @@ def test_the_advice_on_made_up_runs_follows_its_rules(tmp_path):
     is taken for a 3 % target on the coarse level, where its estimate is 2 % + 0.3 % + u* =
     2.8 % and it costs 0.9 of the nonlinear kind; not for 0.1 %, which nothing meets (the most
     accurate is advised); Q* = 1 exactly (order 1 recovered)."""
-    plan = advise.Plan(load_scene(None, ["time.drive_time=0.1"]), 0.1)
+    plan = advise.Plan(load_scene(None, ["time.drive_time=0.1"]), 0.1, MADE_UP_MODE)
     cases = made_up(plan, tmp_path)
     advice = advise.analyse(plan, cases, [advise.Target.parse("friction_ratio=3%")])
     assert advice["reference"]["friction_ratio"]["value"] == pytest.approx(1.0, rel=1e-9)
@@ -206,27 +212,34 @@ def calibrated(tmp_path_factory):
     fine = advise.Config(2, "nonlinear", 2, 0.25)
     case = study.run_case([*SMALL, *plan.overrides(fine)], out / "fine", scene=scene)
     assert case.completed, case.last_error
-    return runs, advise.measure(case, 1.0)
+    # the same window as the calibration's (after the ramp, SMALL's 0.04 s)
+    return runs, advise.measure(case, 1.0, load_scene(scene, SMALL).loads.ramp_time)
 
 
 @serial
-def test_the_corotational_kind_is_advised_for_2_percent_not_for_0_1(calibrated):
-    """On the stiff wheel the corotational kind, the cheapest per step by construction, meets
-    2 % on the speed and F_N and is advised (its cost within the timing noise of the
-    nonlinear kind's or below); at 0.1 % no configuration that the calibration can vouch for
-    meets F_N (the mesh error dominates), and the advice is the most accurate nonlinear one,
-    with exit status 1. advised.toml is a scene that loads."""
+def test_the_two_level_ladder_cannot_tell_but_ranks_the_corotational_kind(calibrated):
+    """The stiff wheel's mesh is the coarsest the wheel allows: its ladder has two levels and
+    cannot check its order, so the advice marks no target as met (issue 28), says why, and
+    exits 1 with the finest nonlinear level. Its estimates still rank the candidates: the
+    corotational kind is within 2 % on the speed and F_N (``within``), and at 0.1 % it is not.
+    advised.toml is a scene that loads, with the full drive."""
     runs, _ = calibrated
     code, loose, toml = runs["loose"]
-    assert code == advise.ADVISED and loose["met"]
-    assert loose["advised"].startswith("2d-linear-corotational-p2"), loose["advised"]
+    assert code == advise.NOT_MET and not loose["met"]
+    assert all("cannot check its order" in why for why in loose["cannot_tell"].values())
+    assert set(loose["cannot_tell"]) == {"speed=2%", "normal_force=2%"}
+    assert loose["advised"] == "2d-nonlinear-p2-x0.5"
+    assert any(c["within"] for c in loose["candidates"]
+               if c["config"]["kind"] == "linear-corotational" and not c["reasons"])
+    assert not any(c["meets"] for c in loose["candidates"])
     scene = load_scene(None, data=__import__("tomllib").loads(toml))
-    assert scene.model.kind == "linear-corotational" and scene.mesh.degree == 2
+    assert scene.model.kind == "nonlinear" and scene.mesh.degree == 2
     assert scene.time.drive_time == 1.0            # the full drive, not the calibration's
+    assert "CANNOT TELL" in toml.splitlines()[1]
     code, tight, _ = runs["tight"]
     assert code == advise.NOT_MET and not tight["met"]
     assert tight["advised"].startswith("2d-nonlinear")
-    assert not any(c["meets"] for c in tight["candidates"]
+    assert not any(c["within"] for c in tight["candidates"]
                    if c["config"]["kind"] == "linear-corotational")
     # the linear kind: the wheel turns five radians, past its validity angle
     linear = [c for c in loose["candidates"] if c["config"]["kind"] == "linear"]
@@ -234,12 +247,12 @@ def test_the_corotational_kind_is_advised_for_2_percent_not_for_0_1(calibrated):
 
 
 @serial
-def test_the_error_estimates_bound_the_true_errors(calibrated):
-    """Every run of the calibration (but the linear kind's, rejected by its validity angle):
-    its estimated error |Q - Q*| + u* is at least its distance to the fine run (h and dt a
-    quarter of the scene's), on every quantity of a 2D run. The fine run's own error, about
-    u*/2 at the order 1 assumed here (two levels: the scene's mesh is the coarsest the wheel
-    allows), is part of that distance, so the bound is tested with the fine run's error in."""
+def test_where_an_estimate_misses_the_true_error_the_advice_says_it_cannot_tell(calibrated):
+    """Every run of the calibration (but the linear kind's, rejected by its validity angle),
+    against a fine run (h and dt a quarter of the scene's) measured over the same window: where
+    its estimated error |Q - Q*| + u* is below its distance to the fine run (the P1 run's F_N
+    is, on this two-level ladder, with the window after the ramp), the advice doubts that
+    quantity, so no target on it is marked met. Where it does not doubt, the bound holds."""
     runs, fine = calibrated
     advice = runs["loose"][1]
     checked = 0
@@ -251,6 +264,103 @@ def test_the_error_estimates_bound_the_true_errors(calibrated):
             if q in advise.LATERAL:
                 continue
             true = abs(run["values"][q] - fine[q])
-            assert estimate[q] >= true, (name, q, estimate[q], true)
+            if estimate[q] < true:
+                assert advice["reference"][q]["doubt"], (name, q, estimate[q], true)
             checked += 1
     assert checked >= 4 * 6
+
+
+# -- what the ladder can vouch for (advise_ladder) ---------------------------------------------
+#: The review's made-up ladders at h = 2, 1, 0.5, each with Q* = 0: the finest level's true
+#: error is its value. Before issue 28 the advice estimated it 0.02, 0.32 and 0.10.
+H = (2.0, 1.0, 0.5)
+REVIEW_LADDERS = {"stagnant": (0.30, 0.29, 0.28), "order 0.1": tuple(x**0.1 for x in H),
+                  "crossing": tuple(x - 0.6 * x * x for x in H)}
+
+
+@pytest.mark.parametrize("name", REVIEW_LADDERS)
+def test_the_reviews_ladders_are_doubted(name):
+    """Each of the three ladders is doubted (no order observed, or one below ORDER_MIN), and
+    where an order is observed the estimate is not below the true error (no clamp to 0.5)."""
+    q = REVIEW_LADDERS[name]
+    why = advise.doubt(H, q)
+    assert why and ("no order observed" in why or "below" in why), why
+    star, p, u, observed = advise.extrapolate(H, q)
+    if observed:
+        assert p == pytest.approx(0.1, rel=1e-6)
+        assert abs(q[-1] - star) + u >= abs(q[-1])
+
+
+def test_a_converging_ladder_is_not_doubted():
+    """Order 1 on three levels a factor 2 apart, a long enough window: no doubt."""
+    assert advise.doubt(H, [1.0 + 0.1 * x for x in H], None) is None
+
+
+@pytest.mark.parametrize(("h", "words"), [((1.0, 0.5), "cannot check its order"),
+                                          ((1.4, 1.0, 0.5), "under 1.5")])
+def test_two_levels_or_close_levels_are_doubted(h, words):
+    """A two-level ladder, or a coarse level 1.4 times the next: doubted on any values."""
+    assert words in advise.doubt(h, [1.0 + 0.1 * x for x in h])
+
+
+def test_the_window_spans_three_periods_after_the_ramp():
+    """Default scene (ramp 0.05 s, pitch 16 Hz): a 0.2 s calibration leaves 0.15 s after the
+    ramp, under 3 periods (0.1875 s), and is doubted; the default calibration drive is
+    lengthened to 0.2375 s, whose window is exactly those 3 periods after the ramp. A ramp of
+    0.15 s on a 1 s drive: the window starts at 0.75 s (the last quarter), after it."""
+    from fenics_rolling import advise_ladder as al
+    assert "fewer than 3 periods" in al.window_doubt(0.2, 0.05, 16.0)
+    ct = al.calibration_time(1.0, 0.05, 0.2, 16.0)
+    assert ct == pytest.approx(0.05 + 3 / 16.0)
+    assert al.window_start(ct, 0.05, 16.0) == pytest.approx(0.05)
+    assert al.window_doubt(ct, 0.05, 16.0) is None
+    assert al.window_start(1.0, 0.15, 16.0) == pytest.approx(0.75)
+    assert al.window_start(0.2, 0.15, 16.0) == pytest.approx(0.15)
+
+
+def ladder_cases(plan: advise.Plan, ladder: dict, tmp: pathlib.Path) -> dict:
+    """Made-up runs: the scene's nonlinear ladder holds ``ladder`` (factor -> value), every
+    other case the finest value plus 0.01 (cost as ``made_up``)."""
+    cases = {}
+    finest = ladder[min(ladder)]
+    for name, c in plan.cases().items():
+        on = c.kind == "nonlinear" and c.degree == plan.scene.mesh.degree and c.dim == 2
+        value = ladder[c.factor] if on else finest + 0.01
+        cases[name] = fake_case(dict.fromkeys(advise.QUANTITIES, value),
+                                10.0 / c.factor**2, tmp)
+    return cases
+
+
+@pytest.mark.parametrize("name", REVIEW_LADDERS)
+def test_the_advice_cannot_tell_on_the_reviews_ladders(name, tmp_path):
+    """On each review ladder no candidate is marked as meeting even a loose absolute target
+    (5) on the friction ratio (its estimated error is within it, but the ladder cannot
+    vouch): the advice is not met, says why per target, and is the finest nonlinear level."""
+    plan = advise.Plan(load_scene(None, ["time.drive_time=0.1"]), 0.1, MADE_UP_MODE)
+    assert plan.factors == list(H)
+    cases = ladder_cases(plan, dict(zip(H, REVIEW_LADDERS[name])), tmp_path)
+    advice = advise.analyse(plan, cases, [advise.Target.parse("friction_ratio=5")])
+    assert not advice["met"] and not any(c["meets"] for c in advice["candidates"])
+    assert "friction_ratio=5 -" in advice["cannot_tell"]
+    assert any("cannot tell" in n for n in advice["notes"])
+    assert advice["advised"] == "2d-nonlinear-p2-x0.5"
+    told = [c for c in advice["candidates"] if c["within"] and not c["reasons"]]
+    assert told and all(c["cannot_tell"] for c in told)
+
+
+def test_accumulated_quantities_are_scaled_to_the_full_drive(tmp_path):
+    """A 0.1 s calibration of a 0.5 s drive: the speed's estimated errors are 5 times those
+    of the friction ratio (the made-up runs give the speed the same values), F_N's equal; the
+    advice notes the assumption. A speed target that the calibration's own estimate meets
+    (2.4 % on the corotational coarse level, x5 = 12 %) is then missed at 5 %."""
+    plan = advise.Plan(load_scene(None, ["time.drive_time=0.5"]), 0.1, MADE_UP_MODE)
+    cases = made_up(plan, tmp_path)
+    advice = advise.analyse(plan, cases, [advise.Target.parse("speed=5%")])
+    for c in advice["candidates"]:
+        e = c["errors"]
+        if np.isfinite(e["friction_ratio"]):
+            assert e["speed"] == pytest.approx(5.0 * e["friction_ratio"], rel=1e-9)
+            assert e["normal_force"] == pytest.approx(e["friction_ratio"], rel=1e-9)
+    assert any("accumulates over the drive" in n and "5" in n for n in advice["notes"])
+    coarse = next(c for c in advice["candidates"] if c["name"] == "2d-linear-corotational-p2-x2")
+    assert not coarse["meets"] and coarse["errors"]["friction_ratio"] < 0.05
