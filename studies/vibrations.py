@@ -144,6 +144,11 @@ def judge(scene_name, cases, plan, reference_name, modes, forcing):
     ref_run = run_folder.load(ref.folder)
     result = vibrations.analyse(ref_run)
     res, lines = result["resolution"], result["lines"]
+    # the slowest mode the verdicts need (a free patch's near-zero turn, < 1 Hz, is rigid)
+    why = peak_verdicts.refusal(res, [f for m in modes.values() for f, _ in m if f >= 1.0])
+    if why:
+        print(f"  refused: {scene_name}: {why}")
+        return [], None, {}
     ref_signals = vibrations.signals(ref_run, result["window"])
     spectra = {name: result if name == reference_name else
                vibrations.analyse(run_folder.load(c.folder), result["window"], result["segment"])
@@ -244,6 +249,7 @@ def group(verdicts, resolution) -> list[dict]:
         row.update(frequency=best["frequency"], relative=best["relative"],
                    decay_rate=best.get("decay_rate"), nearest_mode=best.get("nearest_mode"),
                    verdict=best["verdict"], match=best["match"],
+                   coverage=best.get("coverage", math.nan),
                    strongest=best["signal"], evidence=best["evidence"],
                    verdicts=sorted({v["verdict"] for v in row["all"]}))
         del row["all"]
@@ -381,6 +387,7 @@ def main(argv=None) -> int:
         report["scenes"][scene_name] = {
             "overrides": base, "window": ref["window"], "resolution": ref["resolution"],
             "lines": ref["lines"], "modes": modes.get(scene_name, {}), "verdicts": verdicts,
+            "band_coverage": max((v["coverage"] for v in verdicts), default=0.0),
             "rows": rows, "cases": {n: {"status": c.status, "wall_time": c.wall_time,
                                         "dt_taken": (spectra.get(n) or {"lines": {}})[
                                             "lines"].get("dt")} for n, c in mine.items()}}
@@ -400,7 +407,8 @@ def main(argv=None) -> int:
         json.dumps(study.finite(report), indent=1, default=_plain, allow_nan=False) + "\n")
     csv_rows = [{"scene": r["scene"], "frequency_hz": r["frequency"],
                  "relative_amplitude": r["relative"], "verdict": r["verdict"],
-                 "match": "; ".join(r["match"]), "strongest_in": r["strongest"],
+                 "match": "; ".join(r["match"]), "band_coverage": r["coverage"],
+                 "strongest_in": r["strongest"],
                  "decay_rate": r["decay_rate"],
                  "mode_real": (r["nearest_mode"] or {}).get("real", math.nan),
                  "signals": " ".join(r["signals"]),

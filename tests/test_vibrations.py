@@ -212,3 +212,66 @@ def test_stiff_wheel_bounces_at_the_rigid_winkler_frequency():
             if x["frequency_hz"] > 1.0]      # the free patch's near-zero turn is left out
     assert stuck[0] == pytest.approx(expected, rel=5e-3)
     assert free[0] == pytest.approx(stuck[0], rel=1e-6)
+
+
+# -- verdicts with honest resolution (issue 28) ------------------------------------------------
+def _lines(*fs):
+    return [{"frequency": f, "amplitude": 1.0} for f in fs]
+
+
+#: A 0.25 s window (resolution 4 Hz): the reference shows an 8 Hz and a 16 Hz peak; at the
+#: finer steps only the 16 Hz line is left (the 8 Hz one vanishes).
+ONLY_16 = {"dt": {"parameter": "dt", "reference": 4e-3,
+                  "levels": [(4e-3, _lines(8.0, 16.0)), (2e-3, _lines(15.9)),
+                             (1e-3, _lines(15.95))]}}
+
+
+def test_a_vanished_peak_is_not_tracked_as_its_neighbour():
+    """The 8 Hz peak is gone at 2 and 1 ms: it vanishes (with dt), and the 16 Hz line, 2
+    resolutions away, is not taken for it (the old tolerance, max(2 x 4 Hz, 5 %) = 8 Hz,
+    tracked it); the 16 Hz line stays, and on the pitch mode at 16.3 Hz it is physical."""
+    res = 4.0
+    assert peak_verdicts.tolerance(8.0, res, [16.0]) == pytest.approx(4.0)
+    v = peak_verdicts.verdict({"frequency": 8.0, "amplitude": 1.0}, ONLY_16, res,
+                              modes={"rest": [16.3]}, nyquist=125.0, others=[16.0])
+    assert v["verdict"] == "numerical (vanishes with dt)"
+    levels = v["evidence"]["dt"]["levels"]
+    assert all(math.isnan(f) for value, f, _, _ in levels if value != 4e-3)
+    v = peak_verdicts.verdict({"frequency": 16.0, "amplitude": 1.0}, ONLY_16, res,
+                              modes={"rest": [16.3]}, nyquist=125.0, others=[8.0])
+    assert v["verdict"] == "physical" and v["evidence"]["dt"]["stays"]
+
+
+def test_a_match_in_a_crowded_band_is_no_evidence():
+    """The vanishing 8 Hz peak on a mode at 8.7 Hz: with three modes (bands of +-4 Hz, the
+    8.7 Hz one cut at the low cut, 8 Hz: 4.7 + 8 + 8 Hz of the 8-125 Hz band, 18 %) the match
+    counts and it is physical with an amplitude that depends on dt; with 24 modes 5 Hz
+    apart, whose bands cover the whole band, the match is no evidence and it is numerical.
+    The coverage is reported."""
+    res, band = 4.0, (8.0, 125.0)
+    sparse = {"rest": [8.7, 40.0, 90.0]}
+    assert peak_verdicts.coverage(sparse["rest"], res, band) == pytest.approx(20.7 / 117.0)
+    v = peak_verdicts.verdict({"frequency": 8.0, "amplitude": 1.0}, ONLY_16, res,
+                              modes=sparse, nyquist=125.0, others=[16.0])
+    assert v["verdict"] == "physical (amplitude depends on dt)"
+    assert v["coverage"] == pytest.approx(20.7 / 117.0) and v["match_is_evidence"]
+    crowded = {"rest": [8.7 + 5.0 * k for k in range(24)]}
+    v = peak_verdicts.verdict({"frequency": 8.0, "amplitude": 1.0}, ONLY_16, res,
+                              modes=crowded, nyquist=125.0, others=[16.0])
+    assert v["coverage"] >= peak_verdicts.COVERAGE_LIMIT and not v["match_is_evidence"]
+    assert v["verdict"] == "numerical (vanishes with dt)"
+
+
+def test_coverage_counts_overlapping_bands_once():
+    """Two lines at 10 and 11 Hz, bands +-1 Hz (resolution 1 Hz): the union 9-12 Hz, 3 Hz of
+    a 0-30 Hz band (10 %); a line outside the band adds nothing."""
+    assert peak_verdicts.coverage([10.0, 11.0, 50.0], 1.0, (0.0, 30.0)) == pytest.approx(0.1)
+
+
+def test_a_window_too_short_for_the_slowest_mode_is_refused():
+    """A 0.25 s window (4 Hz) cannot show the 8.7 Hz bounce clear of the low cut (8 Hz) and
+    its lobe: refused, naming the window it needs (3 / 8.7 Hz = 0.345 s); 0.5 s (2 Hz) is
+    enough."""
+    why = peak_verdicts.refusal(4.0, [16.0, 8.7])
+    assert why and "8.7 Hz" in why and "0.345 s" in why and "\n" not in why
+    assert peak_verdicts.refusal(2.0, [16.0, 8.7]) is None

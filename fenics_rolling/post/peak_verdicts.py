@@ -27,17 +27,32 @@ The verdict:
   allow it), and it lies on a mode of the wheel (``modes``) or on a forcing frequency
   (``forcing``, or its harmonics 2f, 3f, 4f: the contact is nonlinear), named in
   ``match``; ``physical (amplitude depends on <family>)`` if it matches but vanishes in a
-  family (a mode that the integrator's damping or a smaller nu damps out);
+  family (a mode that the integrator's damping or a smaller nu damps out), where the match
+  bands cover less than ``COVERAGE_LIMIT`` of the band (else it is ``numerical (vanishes
+  ...)``: a match there is no evidence, and only staying under refinement is);
 - ``converged, unexplained``: it stays, but no mode or forcing frequency is near it.
 
 The model kind (``INFORMATIONAL``) is a change of the model, not of the method: whether a peak
 is also in the linearised kinds is reported, and it does not decide the verdict.
 
-Tolerances: a peak is tracked through a family within ``max(2 resolution, 5 %)`` (the Hann
-main lobe is 4/T wide, so two resolutions is where a single line's maximum can be), and
+Tolerances follow the window's resolution 1/T: a peak is tracked through a family within
+``max(resolution, 5 %)`` (the interpolated maximum of a single line lies within a fraction of
+a resolution, and a physical line may drift by a few per cent as h or dt change), and never
+beyond half the distance to the reference's nearest other peak, so that a neighbouring line is
+not taken for this one (with 4 Hz resolution the old ``max(2 resolution, 5 %)`` = 8 Hz at
+8 Hz let the 16 Hz line "stay" as the 8 Hz peak after that peak had vanished). A peak is
 matched to a mode or a forcing frequency within ``max(resolution, 3 %)`` (a mode of the wheel
 at rest or in steady rolling is not exactly the mode of the accelerating wheel: the default
 scene's bounce is 8.8 Hz at rest, 8.6 Hz in its drive).
+
+**Coverage** (``coverage``): the modes' and forcing lines' match bands may cover much of the
+band analysed (24 modes of three sources at +-max(resolution, 3 %)), and a match is then
+nearly automatic. The fraction covered is reported, and where it is ``COVERAGE_LIMIT`` or more
+a match is no evidence: a peak is physical there only if it stays under refinement.
+
+**Refusal** (``refusal``): a window whose resolution cannot put the slowest mode that the
+verdicts need above the low cut (``LOW_CUT`` resolutions: the trend's and the DC lobe's
+leakage, ``post.vibrations.find_peaks``) plus one resolution is refused with one line.
 Nothing here imports dolfinx.
 """
 
@@ -60,14 +75,65 @@ LEVEL_PROMINENCE = 1.5
 #: A peak in this top part of the band (of the Nyquist frequency) that does not stay when dt
 #: is refined is the step's (generalised-alpha damps it, and the next finer step moves it).
 TOP_BAND = 0.8
+#: A match is evidence only where the match bands cover less than this fraction of the band.
+COVERAGE_LIMIT = 0.3
+#: The low cut of the peaks (resolutions), as ``post.vibrations.find_peaks``.
+LOW_CUT = 2.0
 #: Families that change the model, not the method: reported, not judged by.
 INFORMATIONAL = ("kind",)
 #: Families whose parameter sets a frequency of the method, proportional to 1 / parameter.
 SCALING = ("dt", "h")
 
 
-def tolerance(frequency: float, resolution: float) -> float:
-    return max(2.0 * resolution, RELATIVE_TOLERANCE * frequency)
+def tolerance(frequency: float, resolution: float, others=()) -> float:
+    """How far (Hz) a peak at ``frequency`` may move and still be itself: ``max(resolution,
+    5 %)``, at most half the distance to the nearest of ``others`` (the reference's other
+    peaks)."""
+    tol = max(resolution, RELATIVE_TOLERANCE * frequency)
+    gaps = [abs(o - frequency) for o in others if abs(o - frequency) > 0.0]
+    return min([tol, *(0.5 * g for g in gaps)])
+
+
+def match_tolerance(frequency: float, resolution: float) -> float:
+    """How near (Hz) a mode or forcing line must be to a peak to explain it."""
+    return max(resolution, MODE_TOLERANCE * frequency)
+
+
+def coverage(lines, resolution: float, band: tuple[float, float]) -> float:
+    """The fraction of ``band`` (Hz) that the match bands of ``lines`` (the modes' and the
+    forcing harmonics' frequencies, Hz) cover: the measure of the union of
+    [g - tol(g), g + tol(g)] in the band, over its width."""
+    lo, hi = float(band[0]), float(band[1])
+    if not hi > lo:
+        return math.nan
+    spans = sorted((max(lo, g - match_tolerance(g, resolution)),
+                    min(hi, g + match_tolerance(g, resolution))) for g in lines)
+    covered, end = 0.0, lo
+    for a, b in spans:
+        if b <= max(a, end):          # outside the band, or inside what is counted
+            continue
+        covered += b - max(a, end)
+        end = b
+    return covered / (hi - lo)
+
+
+def refusal(resolution: float, needed=()) -> str | None:
+    """One line refusing a window of ``resolution`` (Hz) that cannot show the slowest of the
+    ``needed`` frequencies (Hz) clear of the low cut (``LOW_CUT`` + 1 resolutions), or None."""
+    needed = [g for g in needed if g > 0.0]
+    if not needed:
+        return None
+    slowest = min(needed)
+    if slowest < (LOW_CUT + 1.0) * resolution:
+        return (f"window resolution {resolution:.3g} Hz: the slowest mode the verdicts need, "
+                f"{slowest:.3g} Hz, is within {LOW_CUT + 1:g} resolutions of 0 (the low cut and "
+                f"its lobe); a window of at least {(LOW_CUT + 1.0) / slowest:.3g} s resolves it")
+    return None
+
+
+def forced_lines(forcing) -> list[float]:
+    """The forcing frequencies and their harmonics 2f, 3f, 4f (Hz)."""
+    return [k * g for g in forcing for k in (1, 2, 3, 4)]
 
 
 def nearest(peaks: list[dict], frequency: float, tol: float) -> dict | None:
@@ -91,7 +157,7 @@ def follow(peak: dict, family: dict, resolution: float, others=()) -> dict:
     scaled frequency or nan)], "stays", "follows", "vanishes"}."""
     f, amp = peak["frequency"], peak["amplitude"]
     ref = family["reference"]
-    tol = tolerance(f, resolution)
+    tol = tolerance(f, resolution, others)
     rows, stays, follows, vanishes = [], True, [], False
     for value, peaks in family["levels"]:
         if value == ref:
@@ -148,14 +214,21 @@ def finest_change(values, frequencies) -> float:
 
 def verdict(peak: dict, families: dict[str, dict], resolution: float, *,
             modes: dict[str, list[float]] | None = None, forcing=(), nyquist: float | None = None,
-            others=()) -> dict:
+            others=(), band: tuple[float, float] | None = None) -> dict:
     """The verdict on one reference peak (see the module doc). ``families``: {name: family}
     as ``follow`` takes it; ``modes``: {source: frequencies (Hz)} of the wheel's modes;
     ``forcing``: forced frequencies (Hz; their harmonics 2f, 3f, 4f count too);
-    ``nyquist``: the reference run's 1/(2 dt); ``others``: the reference's other peaks (Hz)."""
+    ``nyquist``: the reference run's 1/(2 dt); ``others``: the reference's other peaks (Hz);
+    ``band``: the band analysed (Hz; default from the low cut to ``nyquist``), for the
+    coverage of the match bands."""
     f = peak["frequency"]
     tracks = {name: follow(peak, fam, resolution, others) for name, fam in families.items()}
-    tol = max(resolution, MODE_TOLERANCE * f)
+    tol = match_tolerance(f, resolution)
+    if band is None and nyquist:
+        band = (LOW_CUT * resolution, nyquist)
+    lines = [g for freqs in (modes or {}).values() for g in freqs] + forced_lines(forcing)
+    covered = coverage(lines, resolution, band) if band and lines else 0.0
+    telling = not covered >= COVERAGE_LIMIT        # a match is evidence (nan: no band)
     match = [f"forced at {g:.4g} Hz" if k == 1 else f"forced, {k} x {g:.4g} Hz"
              for g in forcing for k in (1, 2, 3, 4) if abs(k * g - f) <= tol]
     for source, freqs in (modes or {}).items():
@@ -185,7 +258,7 @@ def verdict(peak: dict, families: dict[str, dict], resolution: float, *,
     if label is None:
         gone = [name for name, tr in tracks.items()
                 if tr["vanishes"] and name not in INFORMATIONAL]
-        if gone and not match:
+        if gone and not (match and telling):
             label = f"numerical (vanishes with {', '.join(gone)})"
         elif gone:
             label = f"physical (amplitude depends on {', '.join(gone)})"
@@ -194,4 +267,5 @@ def verdict(peak: dict, families: dict[str, dict], resolution: float, *,
         else:
             label = "converged, unexplained"
     return {"frequency": f, "amplitude": peak["amplitude"], "signal": peak.get("signal"),
-            "verdict": label, "match": match, "evidence": evidence}
+            "verdict": label, "match": match, "coverage": covered,
+            "match_is_evidence": telling, "evidence": evidence}
