@@ -689,7 +689,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _table(advice: dict, targets: Sequence[Target]) -> None:
     """The candidates, their estimated errors (with the share of the allowed error), predicted
     cost and verdict, then the choice and the advice's own cost."""
-    heads = [str(t)[:26] for t in targets]
+    # an accumulated quantity's errors are scaled to the full drive: its head says by what
+    heads = [(str(t) + (f" x{g:.3g}" if (g := advice["reference"][t.quantity]["growth"]) > 1.0
+                        else ""))[:26] for t in targets]
     _say()
     _say(f" {'candidate':<31s}" + "".join(f"{h:>28s}" for h in heads)
          + f"{'run (s)':>10s}  {'how':<9s}  verdict")
@@ -702,7 +704,7 @@ def _table(advice: dict, targets: Sequence[Target]) -> None:
                          else f"{'-':>28s}")
         verdict = ("rejected: " + "; ".join(c["reasons"]) if c["reasons"] else
                    "meets" if c["meets"] else
-                   "cannot tell: " + "; ".join(c["cannot_tell"]) if c["within"] else "misses")
+                   "within, but cannot tell (note)" if c["within"] else "misses")
         mark = "*" if c["name"] == advice["advised"] else " "
         how = "run" if c["measured"] else "predicted" if c["config"]["kind"] != "any" else ""
         _say(f"{mark}{c['name']:<31s}" + "".join(f"{x:>28s}" for x in cells)
