@@ -77,3 +77,67 @@ def test_the_step_follows_the_rotation(runs):
     assert any("is too long for the rotation" in w for w in fast.warnings)
     slow = runs["slow"]
     assert slow.step_limit.summary()["limited_steps"] == 0 and slow.warnings == []
+
+
+# -- the element-passing line below the Nyquist frequency (issue 28) ---------------------------
+def _limit(*overrides):
+    from mpi4py import MPI
+
+    from fenics_rolling.scene import load_scene
+    from fenics_rolling.simulation import StepLimit
+    return StepLimit(load_scene(None, list(overrides)), MPI.COMM_SELF)
+
+
+def test_the_passing_line_above_nyquist_is_recorded_in_step_control():
+    """The default wheel (R = 0.3 m, P2, tread 9 mm) rolling at 4 m/s (13.3 rad/s): its tread
+    travels 8 mm a 2 ms step, within one tread element, but its nodes (4.5 mm apart) pass the
+    patch at 4 / 0.0045 = 889 Hz, above the Nyquist frequency 250 Hz. Without
+    ``PASSING_LIMIT`` (the default for now) the step stays 2 ms, and step_control records the
+    aliased step, the ratio 889 / 250 = 3.6 and the warning, which names both frequencies; the
+    run's own warnings (the advisor rejects warned runs) do not carry it."""
+    omega = 4.0 / 0.3
+    limit = _limit()
+    assert limit.passing_frequency(omega) == pytest.approx(4.0 * 2 / 0.009)
+    assert limit(omega, 0.05, 1.0) == 2e-3
+    control = limit.summary()
+    assert control["aliased_steps"] == 1 and control["limited_steps"] == 0
+    assert control["largest_passing_over_nyquist"] == pytest.approx(889.0 / 250.0, rel=1e-3)
+    assert "888.9 Hz" in control["aliasing_warning"] and "250 Hz" in control["aliasing_warning"]
+    assert limit.warning is None
+    assert limit(0.5 / 0.3, 0.05, 1.1) == 2e-3              # 111 Hz: below, nothing new
+    assert limit.summary()["aliased_steps"] == 1
+
+
+def test_with_the_passing_limit_the_step_keeps_the_line_below_nyquist(monkeypatch):
+    """``PASSING_LIMIT``: the 4 m/s wheel's step is cut to dt / 4 = 0.5 ms (Nyquist 1000 Hz
+    above 889 Hz), counted as a passing cut, with the run's warning that time.dt is too long
+    for the rotation (naming the passing frequency) and no aliasing; at 0.5 m/s (111 Hz) the
+    step is time.dt. P1 nodes pass at half the frequency: dt / 2."""
+    from fenics_rolling import simulation
+    monkeypatch.setattr(simulation, "PASSING_LIMIT", True)
+    omega = 4.0 / 0.3
+    limit = _limit()
+    assert limit(omega, 0.05, 1.0) == pytest.approx(0.5e-3)
+    control = limit.summary()
+    assert control["passing_limited_steps"] == 1 and control["aliased_steps"] == 0
+    assert 0.5 < control["largest_passing_over_nyquist"] <= 1.0
+    assert "too long for the rotation" in limit.warning and "888.9 Hz" in limit.warning
+    assert limit.passing_warning is None
+    assert limit(0.5 / 0.3, 0.05, 1.0) == 2e-3
+    assert _limit("mesh.degree=1")(omega, 0.05, 1.0) == pytest.approx(1e-3)
+
+
+def test_the_run_warns_where_dt_min_cannot_keep_the_line_out(monkeypatch):
+    """``PASSING_LIMIT`` and time.dt_min = 1 ms: the 889 Hz line cannot be brought below the
+    500 Hz Nyquist frequency of the smallest step; the step is dt_min, the run warns once
+    naming the frequencies, and step_control counts the aliased steps."""
+    from fenics_rolling import simulation
+    monkeypatch.setattr(simulation, "PASSING_LIMIT", True)
+    limit = _limit("time.dt_min=1e-3")
+    omega = 4.0 / 0.3
+    assert limit(omega, 0.05, 1.0) == pytest.approx(1e-3)
+    assert limit(omega, 0.05, 1.1) == pytest.approx(1e-3)
+    assert "888.9 Hz" in limit.passing_warning and "500 Hz" in limit.passing_warning
+    control = limit.summary()
+    assert control["aliased_steps"] == 2 and control["aliasing_warning"] == limit.passing_warning
+    assert control["largest_passing_over_nyquist"] == pytest.approx(2 * 889 * 1e-3, rel=1e-3)
