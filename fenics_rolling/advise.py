@@ -42,7 +42,8 @@ speed) are scaled by drive / calibration time, to the full drive.
 **Cannot tell.** The estimate bounds nothing where the order is not observed, is below
 ``ORDER_MIN``, the ladder has two levels, a level is less than 1.5 times coarser than the next,
 or the window is too short (``advise_ladder.doubt``). A target on such a quantity is marked
-met by no candidate: the table says "cannot tell" and why, and the advice is the finest
+met by no candidate: the table says "within, but cannot tell", its notes why, and the
+advice is the finest
 nonlinear level, with exit status 1. A candidate that was
 not run (a linearised kind on another level, 3D on a finer one) adds the model's difference
 measured on a level where both ran to the nonlinear level's estimate, and has its cost scaled

@@ -39,6 +39,7 @@ def test_targets_relative_and_absolute():
     (["--target", "z1=1%", "--set", "mesh.degree=3"], "scene error: mesh.degree = 3"),
     (["--target", "z1=1%", "--calibration-time", "5"], "--calibration-time 5: must be > 0"),
     (["--target", "z1=1%", "--fix", "colour"], "invalid choice: 'colour'"),
+    (["--target", "z1=1%", "--slowest-mode", "0"], "--slowest-mode 0: must be a frequency > 0"),
 ])
 def test_bad_input_is_one_line_and_exit_2(args, message, capsys, tmp_path):
     assert advise.main([*args, "--out", str(tmp_path / "a")]) == advise.BAD_INPUT
