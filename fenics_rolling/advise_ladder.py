@@ -104,7 +104,7 @@ def doubt(h: Sequence[float], q: Sequence[float], window_doubt: str | None = Non
         return "a level's value is not finite"
     _, p, _, observed = extrapolate(h, q)
     if not observed:
-        values = ", ".join(f"{float(x):.4g}" for x in q)
+        values = ", ".join(f"{float(x):.6g}" for x in q)
         return (f"no order observed: the levels' values {values} do not differ by one "
                 "sign and shrinking steps (not asymptotic)")
     if p < ORDER_MIN:
