@@ -269,9 +269,31 @@ def test_coverage_counts_overlapping_bands_once():
 
 
 def test_a_window_too_short_for_the_slowest_mode_is_refused():
-    """A 0.25 s window (4 Hz) cannot show the 8.7 Hz bounce clear of the low cut (8 Hz) and
-    its lobe: refused, naming the window it needs (3 / 8.7 Hz = 0.345 s); 0.5 s (2 Hz) is
-    enough."""
+    """Segments of 0.25 s (4 Hz) cannot show the 8.7 Hz bounce clear of the low cut (8 Hz)
+    and its lobe: refused, naming the segment it needs (3 / 8.7 Hz = 0.345 s); 0.5 s (2 Hz)
+    is enough."""
     why = peak_verdicts.refusal(4.0, [16.0, 8.7])
     assert why and "8.7 Hz" in why and "0.345 s" in why and "\n" not in why
     assert peak_verdicts.refusal(2.0, [16.0, 8.7]) is None
+
+
+def test_the_default_scenes_modes_cover_much_of_its_band():
+    """The settled default wheel's modes (stuck and free patch, 24 each, as the study takes
+    them; the suite's coarse mesh), matched within max(resolution, 3 %) at the study's
+    resolution (segments of half the 0.95 s window: 2.1 Hz) cover more than COVERAGE_LIMIT of
+    the band from the low cut to the 250 Hz Nyquist frequency of dt = 2 ms (measured 0.48 on
+    the default mesh): a match there is no evidence of its own, and a peak that vanishes is
+    not called physical for it. The bounce (~9 Hz) is above three resolutions, so the window
+    is not refused; segments of 0.25 s (4 Hz) are."""
+    from conftest import COARSE
+    from fenics_rolling.scene import load_scene
+    from fenics_rolling.steady.rest_modes import rest_modes, settled
+
+    solver = settled(load_scene(None, COARSE), MPI.COMM_WORLD)
+    lines = [m["frequency_hz"] for friction in (True, False)
+             for m in rest_modes(solver, 24, friction=friction) if m["frequency_hz"] >= 1.0]
+    res = 2.0 / 0.95
+    covered = peak_verdicts.coverage(lines, res, (peak_verdicts.LOW_CUT * res, 250.0))
+    assert peak_verdicts.COVERAGE_LIMIT < covered < 1.0, covered
+    assert peak_verdicts.refusal(res, lines) is None
+    assert peak_verdicts.refusal(4.0, lines) is not None

@@ -125,9 +125,10 @@ def refusal(resolution: float, needed=()) -> str | None:
         return None
     slowest = min(needed)
     if slowest < (LOW_CUT + 1.0) * resolution:
-        return (f"window resolution {resolution:.3g} Hz: the slowest mode the verdicts need, "
+        return (f"resolution {resolution:.3g} Hz: the slowest mode the verdicts need, "
                 f"{slowest:.3g} Hz, is within {LOW_CUT + 1:g} resolutions of 0 (the low cut and "
-                f"its lobe); a window of at least {(LOW_CUT + 1.0) / slowest:.3g} s resolves it")
+                f"its lobe); spectral segments (1 / resolution) of at least "
+                f"{(LOW_CUT + 1.0) / slowest:.3g} s resolve it")
     return None
 
 
