@@ -275,12 +275,17 @@ def draw(out, scene_name, plan, spectra, rows, lines, modes, signal="tangential_
                     color=("k", "tab:purple", "tab:brown")[k % 3], ms=4,
                     transform=ax.get_xaxis_transform())
         ax.axvline(lines["nyquist"], color="k", lw=0.8, ls=":")
+        band = lines.get("node_passing_band")       # the tread nodes' line, folded
+        if band and all(math.isfinite(x) for x in band):
+            ax.axvspan(band[0], max(band[1], band[0] + 0.5), color="tab:orange", alpha=0.15,
+                       lw=0)
         ax.set_xlim(0, 1.05 * lines["nyquist"])
         ax.set_ylabel(f"|F_T| ({'N/m'})")
         ax.legend(fontsize=7, loc="upper right")
     axes[0, 0].set_title(f"{scene_name}: F_T per family (dashed: peaks, green physical, red "
                          "numerical; triangles: modes, " + ", ".join(modes) + "; dotted: "
-                         "Nyquist)", fontsize=8)
+                         "Nyquist; shaded: the tread nodes' passing band, folded below it)",
+                         fontsize=8)
     axes[-1, 0].set_xlabel("frequency (Hz)")
     fig.tight_layout()
     fig.savefig(out / f"spectra_{scene_name}.png", dpi=100)

@@ -297,3 +297,16 @@ def test_the_default_scenes_modes_cover_much_of_its_band():
     assert peak_verdicts.COVERAGE_LIMIT < covered < 1.0, covered
     assert peak_verdicts.refusal(res, lines) is None
     assert peak_verdicts.refusal(4.0, lines) is not None
+
+
+def test_the_passing_band_folds_below_nyquist():
+    """Lines at 100-200 Hz under a 250 Hz Nyquist frequency show where they are; at 300-400 Hz
+    they fold to 100-200 Hz (f -> 500 - f); 200-300 Hz crosses the fold at 250 Hz and shows
+    at 200-250 Hz; 450-550 Hz crosses 500 Hz and shows at 0-50 Hz; a range wider than the
+    Nyquist frequency covers all of it."""
+    fold = vibrations.folded
+    assert fold([100.0, 200.0], 250.0) == pytest.approx([100.0, 200.0])
+    assert fold([300.0, 400.0], 250.0) == pytest.approx([100.0, 200.0])
+    assert fold([200.0, 300.0], 250.0) == pytest.approx([200.0, 250.0])
+    assert fold([450.0, 550.0], 250.0) == pytest.approx([0.0, 50.0])
+    assert fold([100.0, 700.0], 250.0) == pytest.approx([0.0, 250.0])

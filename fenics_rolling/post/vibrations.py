@@ -291,7 +291,8 @@ def reference_lines(run: Run, window: tuple[float, float] | None = None) -> dict
     ``nominal_dt`` is time.dt) and ``element_passing`` |omega| R / h_t
     (omega the rigid-body rotation rate's mean over the window, h_t the tread's element size
     along the arc), and ``element_passing_range`` its [min, max] over the window (it sweeps
-    as the wheel speeds up)."""
+    as the wheel speeds up); ``node_passing_range`` that of the tread's nodes (degree times
+    the elements'), and ``node_passing_band`` where it shows in the spectrum (``folded``)."""
     sc = run.scene
     t0, t1 = default_window(run) if window is None else window
     s = run.series
@@ -302,10 +303,30 @@ def reference_lines(run: Run, window: tuple[float, float] | None = None) -> dict
     rate = np.abs(s["omega"][mask]) if np.any(mask) else np.zeros(1)
     # run.json holds the resolved scene: mesh.tread_size is a number there
     scale = float(sc["wheel"]["outer_radius"]) / float(sc["mesh"]["tread_size"])
+    nodes = [float(rate.min()) * scale * int(sc["mesh"].get("degree", 1)),
+             float(rate.max()) * scale * int(sc["mesh"].get("degree", 1))]
     return {"dt": dt, "nominal_dt": float(sc["time"]["dt"]), "step": 1.0 / dt,
             "nyquist": 0.5 / dt,
             "element_passing": float(np.mean(rate)) * scale,
-            "element_passing_range": [float(rate.min()) * scale, float(rate.max()) * scale]}
+            "element_passing_range": [float(rate.min()) * scale, float(rate.max()) * scale],
+            "node_passing_range": nodes, "node_passing_band": folded(nodes, 0.5 / dt)}
+
+
+def folded(band, nyquist: float) -> list[float]:
+    """Where lines of frequencies in ``band`` = [lo, hi] (Hz) show in a spectrum sampled at
+    2 ``nyquist``: each folded into [0, nyquist] (f -> |f - k 2 nyquist|), the band the
+    folded range spans ([0, nyquist] where it crosses a fold)."""
+    lo, hi = float(band[0]), float(band[1])
+    if not nyquist > 0.0:
+        return [math.nan, math.nan]
+    if math.floor(lo / nyquist) != math.floor(hi / nyquist) and hi > lo:
+        if hi - lo >= nyquist or math.floor(hi / nyquist) - math.floor(lo / nyquist) > 1:
+            return [0.0, nyquist]
+        edge = 0.0 if math.floor(hi / nyquist) % 2 == 0 else nyquist    # the fold crossed
+        ends = [abs((f + nyquist) % (2.0 * nyquist) - nyquist) for f in (lo, hi)]
+        return [min(*ends, edge), max(*ends, edge)]
+    ends = sorted(abs((f + nyquist) % (2.0 * nyquist) - nyquist) for f in (lo, hi))
+    return ends
 
 
 def analyse(run: Run, window: tuple[float, float] | None = None, segment: float | None = None,
