@@ -25,7 +25,8 @@ settle_time, drive_time (s), integrator, rho_inf, settle_damping (1/s or "auto")
 initial_speed (m/s); ``model``: kind, sides; ``output``: every, probes (m), fields;
 ``solver``: snes_type, linear_solver, max_iterations, force_tolerance, max_retries,
 quadrature_degree, contact_quadrature_degree, contact_quadrature; ``steady``: speed (m/s),
-angular_velocity (rad/s), slip_ratio, moment (N m/m), modes, continuation_steps (exactly one of
+angular_velocity (rad/s), slip_ratio, moment (N m/m), modes, max_frequency (Hz),
+continuation_steps (exactly one of
 angular_velocity, slip_ratio and moment is a number, the others "none"; naming one in a file or
 by ``--set`` makes those of them not named there "none"). Keys without a unit are
 dimensionless; each section's docstring says what its keys mean and allow.
@@ -418,7 +419,11 @@ class Steady(Section):
         slip_ratio: (v - omega h)/max(|v|, |omega h|), h the centre's height above the bedding,
             as the time series defines it (-), in (-1, 1), or "none".
         moment: The axle moment (N m/m), any finite value; the slip is an output. Or "none".
-        modes: How many eigenpairs ``stability`` computes (-), >= 1.
+        modes: How many eigenpairs ``stability`` computes at least (-), >= 1.
+        max_frequency: The band that the stability verdict covers (Hz), > 0 and <= 1e5: every
+            eigenvalue lambda with Re lambda >= 0 and |Im lambda| / (2 pi) up to it
+            (``steady.stability.spectrum`` grows its eigen-solve until it does; the default 100
+            Hz takes in the tread modes).
         continuation_steps: Steps of the continuation from the static solution
             (omega = v = 0) to the requested state (-), >= 1.
     """
@@ -430,6 +435,7 @@ class Steady(Section):
     slip_ratio: float | str = quantity("-", gt=-1.0, lt=1.0, none=True)
     moment: float | str = quantity("N m/m", none=True)
     modes: int = integer("-", ge=1)
+    max_frequency: float = quantity("Hz", gt=0.0, le=1e5)
     continuation_steps: int = integer("-", ge=1)
 
     def __post_init__(self) -> None:

@@ -187,10 +187,11 @@ def test_the_damped_driven_wheel_is_stable(driven):
     result = stability.verdict(modal, shares)
     assert result["verdict"] == "stable" and result["stable"]
     elastic = [e for e in modal if not e.neutral]
-    assert len(elastic) == 6
+    assert len(elastic) >= 6        # every converged mode is kept
     for e in elastic:
         assert e.status == "decaying" and e.value.real < -10.0 * e.tolerance, e.value
-    assert result["band"]["max_frequency_hz"] >= max(e.frequency_hz for e in elastic)
+    nearest = sorted(elastic, key=lambda e: abs(e.value - e.target))[:6]
+    assert result["band"]["max_frequency_hz"] >= max(e.frequency_hz for e in nearest)
 
 
 def test_a_neutral_mode_growing_beyond_its_bar_is_unstable(driven):
@@ -217,9 +218,11 @@ def test_a_neutral_mode_growing_beyond_its_bar_is_unstable(driven):
 def test_stability_under_mpi_matches_serial(driven, tmp_path):
     """``fenics-rolling stability`` on 2 ranks gives the serial steady state and leading
     eigenvalue (to Newton's and the eigen-solver's tolerances: 1e-6 of the forces' and slips'
-    physical scales, of the eigenvalue's modulus), and writes its files."""
+    physical scales, of the eigenvalue's modulus), and writes its files. The CLI covers the
+    band up to steady.max_frequency (100 Hz): so does the serial solve."""
     solver, s = driven
-    modal, shares, _ = stability.spectrum(solver, 4)
+    modal, shares, _ = stability.spectrum(solver, 4,
+                                          max_frequency=solver.scene.steady.max_frequency)
     serial = stability.verdict(modal, shares)["leading_eigenvalue"]
     out = tmp_path / "stab"
     sets = [f"--set={o}" for o in STEADY + [f"steady.angular_velocity={s['angular_velocity']}",

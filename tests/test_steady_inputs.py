@@ -103,16 +103,67 @@ def test_the_conservative_rolling_wheel_is_not_called_unstable(tmp_path):
     assert result["verdict"] in ("marginal", "stable")
     assert out[-1].startswith(f"fenics-rolling: {result['verdict']}: leading eigenvalue ")
     assert "Hz covered" in out[-1]
+    assert "steady.max_frequency = 100 Hz reached" in out[-1], out[-1]
+    assert result["band"]["reached"] and result["band"]["requested_hz"] == 100.0
+    assert result["band"]["max_frequency_hz"] >= 100.0
     rows = eigenvalues(folder)
     assert sum(r["rigid_share"] < 0.99 for r in rows) >= 10
     for row in rows:
         assert abs(row["real"]) <= row["tolerance"], row
         assert row["status"] in ("marginal", "neutral"), row
+        assert row["band_reached"] == 1 and row["band_max_frequency_hz"] >= 100.0, row
     # the bar is not so wide that it could hide Kelvin-Voigt damping (omega tau / 2 >= 1e-3)
     for row in rows:
         if row["rigid_share"] < 0.99:
             modulus = math.hypot(row["real"], row["imag"])
             assert row["tolerance"] <= 1e-4 * modulus, row
+
+
+#: The conservative wheel of the band test: frictionless, undamped, rolling at 1 m/s.
+CONSERVATIVE = COARSE + ["friction.law=none", "material.retardation_time=0", "steady.speed=1",
+                         "steady.slip_ratio=0"]
+
+
+def test_the_band_up_to_max_frequency_holds_every_mode_of_a_reference_solve():
+    """The verdict covers the band up to steady.max_frequency (100 Hz: the tread modes): from
+    steady.modes = 2 (8 pairs, a disc that reaches a few hertz) ``spectrum`` solves again with
+    more pairs until the disc reaches 2 pi f_max, and keeps every converged mode. Against one
+    large reference solve (124 pairs, to 250 Hz on this mesh): the same modes in the band, none
+    missing and none extra, each to 1e-7 |lambda| (the eigen-solves' own error, 1e-12 to 1e-8
+    |lambda|, ``mode_errors``). The conservative wheel has about 15 modes below 100 Hz on the
+    coarse mesh (the bounce, the pitch, and from 26 Hz the wheel's flexural ones), so the test
+    is about the modes above the first disc."""
+    from mpi4py import MPI
+
+    from fenics_rolling.steady import stability
+    from fenics_rolling.steady.solver import SteadySolver
+
+    scene = load_scene(None, CONSERVATIVE)
+    f_max = scene.steady.max_frequency
+    assert f_max == 100.0                  # the default
+    solver = SteadySolver(scene, MPI.COMM_WORLD)
+    solver.solve(scene.steady)
+    first, _, _ = stability.spectrum(solver, 2)
+    assert stability.band(first)["max_frequency_hz"] < 0.5 * f_max    # one disc is not enough
+    banded, _, _ = stability.spectrum(solver, 2, max_frequency=f_max)
+    reference, _, _ = stability.spectrum(solver, 60)
+    band = stability.band(banded)
+    assert band["reached"] and band["max_frequency_hz"] >= f_max and band["solves"] >= 2
+    assert band["requested_hz"] == f_max
+    assert stability.band(reference)["max_frequency_hz"] > 2.0 * f_max
+
+    def in_band(modes):
+        return sorted((e.value for e in modes if e.frequency_hz <= f_max
+                       and e.share < stability.NEUTRAL_SHARE), key=lambda z: (z.imag, z.real))
+
+    found, wanted = in_band(banded), in_band(reference)
+    print("band:", band, "modes up to f_max:", [round(z.imag / 6.283185, 2) for z in found])
+    assert len(found) == len(wanted) >= 10
+    for z, w in zip(found, wanted):
+        assert abs(z - w) <= 1e-7 * abs(w), (z, w)
+    assert band["modes_in_band"] >= len(found)
+    # every converged mode kept: more modes than steady.modes asked for
+    assert len(banded) > 2 + len(found) // 2
 
 
 #: The issue's stiff wheel (R 0.25 m, hub 0.16 m, E 60 MPa, kappa 0.6) rolling at 1 m/s.

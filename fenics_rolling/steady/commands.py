@@ -6,7 +6,9 @@ scene and the timings), ``contact.csv`` (the tread facets in contact, by their m
 x - z1, y, p_n, p_t, slip, stick) and ``steady.xdmf`` (displacement, velocity in the
 ground frame, contact pressure). ``stability`` also solves the quadratic eigenproblem about the
 state and writes ``eigenvalues.csv`` (real, imag, frequency_hz, damping_ratio, error,
-rigid_share, tolerance, status),
+rigid_share, tolerance, status; in_band, band_max_frequency_hz, band_reached: whether the
+mode lies in the disc the solve covers, the band that disc reaches and whether it reached
+steady.max_frequency),
 ``stability.json`` (the verdict stable / unstable / marginal, each mode's Re lambda against its
 error bar, ``steady.mode_errors``; the leading eigenvalue; the neutral modes,
 ``stability.rigid_shares``; the band covered) and ``modes.xdmf`` (the displacement part
@@ -138,7 +140,8 @@ def steady(scene, out: str, *, force: bool = False, progress: bool = True,
 
 def stability(scene, out: str, *, force: bool = False, progress: bool = True,
               scene_source: str = "", comm=None) -> int:
-    """The steady state and its ``steady.modes`` modes nearest the slow end of the spectrum."""
+    """The steady state and its modes: at least ``steady.modes`` nearest the slow end of the
+    spectrum, and every one in the band up to ``steady.max_frequency``."""
     from fenics_rolling.steady import stability as stab
 
     comm = MPI.COMM_WORLD if comm is None else comm
@@ -147,10 +150,12 @@ def stability(scene, out: str, *, force: bool = False, progress: bool = True,
         return code
     started = time.perf_counter()
     if progress:
-        _say(comm, f"fenics-rolling: stability: the {scene.steady.modes} modes nearest the slow "
-                   "end of the spectrum (SLEPc, shift-and-invert) ...")
+        _say(comm, f"fenics-rolling: stability: at least {scene.steady.modes} modes nearest the "
+                   f"slow end of the spectrum, the band up to {scene.steady.max_frequency:g} Hz "
+                   "(SLEPc, shift-and-invert) ...")
     try:
-        modal, shares, rigid = stab.spectrum(solver, scene.steady.modes)
+        modal, shares, rigid = stab.spectrum(solver, scene.steady.modes,
+                                             max_frequency=scene.steady.max_frequency)
     except (RuntimeError, PETSc.Error) as err:      # too few converged, a failed factorisation
         message = f"stability: the eigen-solve failed: {str(err).splitlines()[0]}"
         _say(comm, f"fenics-rolling: {message}", sys.stderr)
@@ -180,11 +185,19 @@ def verdict_line(result: dict) -> str:
     if lead is None:
         return f"{word}: no elastic mode found"
     neutral = ", a neutral motion" if lead["rigid_share"] >= NEUTRAL_SHARE else ""
+    if band["requested_hz"] > 0:
+        reached = (f"steady.max_frequency = {band['requested_hz']:.4g} Hz reached"
+                   if band["reached"] else
+                   f"steady.max_frequency = {band['requested_hz']:.4g} Hz NOT reached")
+        reached = f"; {reached}, {band['modes_in_band']} modes up to it"
+    else:
+        reached = ""
     return (f"{word}: leading eigenvalue {lead['real']:.4g} +- {lead['tolerance']:.2g} "
             f"{lead['imag']:+.5g}i 1/s ({lead['frequency_hz']:.4g} Hz, damping ratio "
             f"{lead['damping_ratio']:.3g}, {lead['status']}{neutral}); "
             f"the band 0 to {band['max_frequency_hz']:.4g} Hz covered (every eigenvalue within "
-            f"{band['radius']:.4g} 1/s of the shift {band['target']:.4g} 1/s)")
+            f"{band['radius']:.4g} 1/s of the shift {band['target']:.4g} 1/s, "
+            f"{band['solves']} eigen-solve{'s' if band['solves'] > 1 else ''}){reached}")
 
 
 def _write_modes(folder, solver, modal, comm) -> None:

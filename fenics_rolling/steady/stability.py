@@ -36,6 +36,29 @@ from fenics_rolling.steady.eigen import EigenPair, quadratic_eigenpairs
 RIGID_RATE = 1e-6
 #: A mode whose ``rigid_shares`` is at least this is the discretised neutral motion.
 NEUTRAL_SHARE = 0.99
+#: ``spectrum`` with a band: at most this many eigen-solves, of at most this many pairs, each
+#: asking for this factor more pairs than the disc's area predicts, and at most ``BAND_GROWTH``
+#: times as many as the last (``band_pairs``: the slowest pairs, the neutral motions and the
+#: bounce, are no sample of the count's growth).
+MAX_SOLVES, MAX_PAIRS, BAND_MARGIN, BAND_GROWTH = 6, 600, 1.25, 4.0
+
+
+@dataclass(frozen=True)
+class Band:
+    """What one ``spectrum`` covers: the disc |lambda - target| <= radius (1/s), which reaches
+    the imaginary axis up to ``reach_hz``; the band asked for (``wanted_hz``, 0: none), the
+    eigen-solves and the pairs of the last."""
+
+    target: float
+    radius: float
+    reach_hz: float
+    wanted_hz: float
+    solves: int
+    pairs: int
+
+    @property
+    def reached(self) -> bool:
+        return self.reach_hz >= self.wanted_hz
 
 
 def matrices(solver):
@@ -117,6 +140,8 @@ class Mode(EigenPair):
     """The error bar on Re lambda (1/s, ``mode_errors.error_bar``)."""
     target: float = 0.0
     """The real shift of the eigen-solve that found it (1/s)."""
+    band: Band | None = None
+    """What the eigen-solve that found it covers."""
 
     @property
     def neutral(self) -> bool:
@@ -133,56 +158,96 @@ class Mode(EigenPair):
         return "neutral" if self.neutral else "marginal"
 
 
-def spectrum(solver, modes: int, target: float | None = None):
-    """The ``modes`` eigenpairs nearest the target that are not neutral motions, and the
-    neutral ones among them (``rigid_shares``), most unstable first, each of a conjugate pair
-    once (Im lambda >= 0), as ``Mode``s with their shares and error bars; their shares; and the
-    rigid ones (|lambda| < ``RIGID_RATE``)."""
+def spectrum(solver, modes: int, target: float | None = None,
+             max_frequency: float | None = None):
+    """The modes about the steady state, most unstable first, each of a conjugate pair once
+    (Im lambda >= 0), as ``Mode``s with their shares (``rigid_shares``) and error bars; their
+    shares; and the rigid ones (|lambda| < ``RIGID_RATE``). Every converged mode is kept.
+
+    The shift-and-invert solve about the real ``target`` finds the eigenvalues nearest it: a
+    disc |lambda - sigma| <= r, r the distance of the farthest of the ``nev`` wanted ones, at
+    least ``2 modes + 4`` of them (the neutral motions' two real pairs and the conjugates).
+    With ``max_frequency`` (Hz) the solve is repeated with more of them (``band_pairs``) until
+    the disc reaches i 2 pi max_frequency (r^2 >= sigma^2 + (2 pi f)^2), or for at most
+    ``MAX_SOLVES`` solves and ``MAX_PAIRS`` pairs: the disc then holds every eigenvalue with
+    |Im lambda| / 2 pi <= max_frequency and 0 <= Re lambda <= 2 sigma (those of a band, the
+    growing and the marginal ones; PETSc's real scalars allow only a real shift). ``band``
+    says how far it reached."""
     K, C, M = matrices(solver)
     sigma = default_target(solver) if target is None else target
-    pairs = quadratic_eigenpairs(K, C, M, nev=2 * modes + 4, target=sigma, comm=solver.comm)
+    want, solves = 2 * modes + 4, 0
+    reach_wanted = 2.0 * math.pi * max_frequency if max_frequency else 0.0
+    while True:
+        pairs = quadratic_eigenpairs(K, C, M, nev=want, target=sigma, comm=solver.comm)
+        solves += 1
+        distances = sorted(abs(e.value - sigma) for e in pairs)
+        radius = distances[want - 1]
+        reach = math.sqrt(max(radius**2 - sigma**2, 0.0))
+        if reach >= reach_wanted or solves == MAX_SOLVES or want >= MAX_PAIRS:
+            break
+        want = band_pairs(want, radius, math.hypot(sigma, reach_wanted))
     rigid = [e for e in pairs if abs(e.value) < RIGID_RATE]
     modal = [e for e in pairs if abs(e.value) >= RIGID_RATE and e.value.imag >= 0.0]
-    modal.sort(key=lambda e: abs(e.value - sigma))
     shares = rigid_shares(solver, modal)
-    # the neutral motions (two real pairs) do not count against ``modes``
-    kept, elastic = [], 0
+    covered = Band(sigma, radius, reach / (2.0 * math.pi), max_frequency or 0.0, solves, want)
+    kept = []
     for e, share in zip(modal, shares):
-        if share >= NEUTRAL_SHARE or elastic < modes:
-            q = mode_errors.coefficients(K, C, M, e)
-            bar = mode_errors.error_bar(e.value, q, share >= NEUTRAL_SHARE)
-            kept.append(Mode(e.value, e.error, e.real, e.imag, share=share, tolerance=bar,
-                             target=sigma))
-            elastic += share < NEUTRAL_SHARE
+        q = mode_errors.coefficients(K, C, M, e)
+        bar = mode_errors.error_bar(e.value, q, share >= NEUTRAL_SHARE)
+        kept.append(Mode(e.value, e.error, e.real, e.imag, share=share, tolerance=bar,
+                         target=sigma, band=covered))
     for A in (K, C, M):
         A.destroy()
     kept.sort(key=lambda e: -e.value.real)
     return kept, [e.share for e in kept], rigid
 
 
+def band_pairs(found: int, radius: float, wanted: float) -> int:
+    """How many pairs a disc of radius ``wanted`` holds, from ``found`` in one of ``radius``:
+    a 2D body's eigenvalue count grows with the frequency squared (Weyl), so with the disc's
+    area, by ``BAND_MARGIN`` more; at most ``BAND_GROWTH`` times ``found`` and ``MAX_PAIRS``."""
+    area = min((wanted / max(radius, 1e-300)) ** 2, BAND_GROWTH)
+    grown = math.ceil(BAND_MARGIN * found * area)
+    return min(MAX_PAIRS, max(grown, found + 2))
+
+
 def describe(e, share: float | None = None) -> dict:
     """One mode as stability.json and eigenvalues.csv have it."""
     share = e.share if share is None else share
     tolerance = getattr(e, "tolerance", mode_errors.MARGINAL_DAMPING * abs(e.value))
+    covered = getattr(e, "band", None)
+    inside = covered is not None and abs(e.value - covered.target) <= covered.radius
     return {"real": e.value.real, "imag": e.value.imag, "frequency_hz": e.frequency_hz,
             "damping_ratio": e.damping_ratio, "error": e.error, "rigid_share": share,
-            "tolerance": tolerance, "status": getattr(e, "status", "")}
+            "tolerance": tolerance, "status": getattr(e, "status", ""),
+            "in_band": int(inside),
+            "band_max_frequency_hz": covered.reach_hz if covered else math.nan,
+            "band_reached": int(covered.reached) if covered else 0}
 
 
 def band(modal) -> dict:
     """What the verdict covers: every eigenvalue within ``radius`` of the real shift
-    ``target`` (the solve finds the nearest ones; the farthest kept mode sets the radius),
-    which on the imaginary axis is the band 0 to ``max_frequency_hz``; and the frequencies of
-    the modes found, ``frequency_range_hz``."""
+    ``target`` (the solve finds the nearest ones), which on the imaginary axis is the band 0 to
+    ``max_frequency_hz``; the band asked for (``requested_hz``, steady.max_frequency) and
+    whether it was ``reached``; the eigen-solves and pairs it took; the frequencies of the
+    modes found (``frequency_range_hz``) and how many lie in the band asked for."""
     if not modal:
-        return {"target": None, "radius": 0.0, "max_frequency_hz": 0.0,
-                "frequency_range_hz": [0.0, 0.0]}
-    sigma = getattr(modal[0], "target", 0.0)
-    radius = max(abs(e.value - sigma) for e in modal)
+        return {"target": None, "radius": 0.0, "max_frequency_hz": 0.0, "requested_hz": 0.0,
+                "reached": False, "solves": 0, "pairs": 0, "frequency_range_hz": [0.0, 0.0],
+                "modes_in_band": 0}
+    covered = getattr(modal[0], "band", None)
+    if covered is None:      # EigenPairs of another solve: the farthest sets the radius
+        sigma = getattr(modal[0], "target", 0.0)
+        radius = max(abs(e.value - sigma) for e in modal)
+        covered = Band(sigma, radius, math.sqrt(max(radius**2 - sigma**2, 0.0))
+                       / (2.0 * math.pi), 0.0, 1, len(modal))
     f = [e.frequency_hz for e in modal]
-    return {"target": sigma, "radius": radius,
-            "max_frequency_hz": math.sqrt(max(radius**2 - sigma**2, 0.0)) / (2.0 * math.pi),
-            "frequency_range_hz": [min(f), max(f)]}
+    limit = covered.wanted_hz or covered.reach_hz
+    return {"target": covered.target, "radius": covered.radius,
+            "max_frequency_hz": covered.reach_hz, "requested_hz": covered.wanted_hz,
+            "reached": covered.reached, "solves": covered.solves, "pairs": covered.pairs,
+            "frequency_range_hz": [min(f), max(f)],
+            "modes_in_band": sum(x <= limit for x in f)}
 
 
 def verdict(modal, shares) -> dict:
