@@ -1,0 +1,140 @@
+"""Carter's creep curve (1926): an elastic cylinder rolling on a rigid flat under a driving
+tangential force, the steady state of ``fenics_rolling.steady`` against the closed form.
+
+With nu near 0.5 the normal and the tangential problems decouple, and for a << R the
+tangential traction of a body on a rigid flat is Carter's: a stick zone of half-width c at the
+leading edge and slip behind it, with
+
+    F_T / (kappa F_N) = 1 - (1 - |xi| / xi_s)^2,   c / a = 1 - |xi| / xi_s,   xi_s = kappa a / R,
+
+a the Hertz half-width of one elastic body on a rigid flat (plane strain),
+a = sqrt(4 F_N R (1 - nu^2) / (pi E)), and xi the creepage measured from the free-rolling state
+at the same load: xi = omega / omega_0 - 1, omega_0 the angular velocity at F_T = 0 (an
+elastic cylinder rolls freely a little below v / h).
+
+The scene: R 0.5 m (a thick annulus, hub 0.25 m: the tread is 11 a deep), E 2 MPa, nu 0.49,
+F_N = 2000 N/m (no gravity: the axle load is F_N), undamped, kappa 1, v 1 m/s, the bedding
+stiff (1e10 N/m^3: the patch sinks 5.5 micrometres into it, 0.5 % of the cylinder's
+indentation), 5 mm tread elements (a = 22 mm: 9 facets over the patch). One module-scoped
+curve (free rolling and xi / xi_s = 0.25, 0.5, 0.75) is shared by the tests.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from mpi4py import MPI
+
+from fenics_rolling.scene import load_scene
+from fenics_rolling.steady.solver import SteadySolver
+
+RADIUS, YOUNG, POISSON, LOAD, KAPPA, SPEED = 0.5, 2.0e6, 0.49, 2000.0, 1.0, 1.0
+TREAD = 0.005
+CARTER = [f"wheel.outer_radius={RADIUS}", "wheel.hub_radius=0.25", "mesh.size=0.08",
+          f"mesh.tread_size={TREAD}", f"material.young_modulus={YOUNG}",
+          f"material.poisson_ratio={POISSON}", "material.retardation_time=0",
+          "bedding.modulus=1e10", f"loads.axle_load={LOAD}", "loads.gravity=0",
+          "loads.axle_force=0", f"friction.coefficient={KAPPA}", f"steady.speed={SPEED}",
+          "output.probes=[]", "output.fields=false"]
+#: Where the curve is checked: xi / xi_s.
+POINTS = (0.25, 0.5, 0.75)
+
+
+def hertz_half_width(load: float) -> float:
+    """a = sqrt(4 F R (1 - nu^2) / (pi E)): one elastic cylinder on a rigid flat."""
+    return math.sqrt(4.0 * load * RADIUS * (1.0 - POISSON**2) / (math.pi * YOUNG))
+
+
+def carter(r: float) -> float:
+    """F_T / (kappa F_N) at xi / xi_s = r (r <= 1)."""
+    return 1.0 - (1.0 - r) ** 2
+
+
+@pytest.fixture(scope="module")
+def curve():
+    """(free-rolling summary, omega_0, a, xi_s, [(r, summary, contact rows)])."""
+    solver = SteadySolver(load_scene(None, CARTER), MPI.COMM_WORLD)
+    solver.static()
+    h = solver.summary()["centre_height"]
+
+    def state(omega):
+        solver.at(-omega, SPEED)
+        return solver.summary()
+
+    # free rolling: F_T(omega) is linear near it (the whole patch sticks), a secant
+    o0, o1 = SPEED / h, 0.999 * SPEED / h
+    f0, f1 = state(o0)["tangential_force"], state(o1)["tangential_force"]
+    for _ in range(6):
+        o0, f0, o1 = o1, f1, o1 - f1 * (o1 - o0) / (f1 - f0)
+        free = state(o1)
+        f1 = free["tangential_force"]
+        if abs(f1) < 1e-6 * LOAD:
+            break
+    omega_0 = o1
+    a = hertz_half_width(free["normal_force"])
+    xi_s = KAPPA * a / RADIUS
+    points = []
+    for r in POINTS:
+        points.append((r, state(omega_0 * (1.0 + r * xi_s)), solver.contact_rows()))
+    return free, omega_0, a, xi_s, points
+
+
+def test_free_rolling_is_a_hertz_contact(curve):
+    """At F_T = 0 the patch is Hertz's: its length 2a to 4 % (measured 2.2 % longer here, 2.9
+    and 4.0 % on finer meshes, 5 and 2.5 mm with a 4 cm bulk: the bedding's sink and the
+    geometric non-linearity at strains of a / 2R = 2 % widen it), under F_N = the axle load;
+    the free-rolling omega_0 lies below v / h (the tread is stretched in the patch)."""
+    free, omega_0, a, _, _ = curve
+    assert abs(free["tangential_force"]) < 1e-5 * LOAD
+    assert free["normal_force"] == pytest.approx(LOAD, rel=1e-6)
+    assert free["contact_length"] == pytest.approx(2.0 * a, rel=0.04)
+    assert omega_0 < SPEED / free["centre_height"]
+
+
+def test_the_creep_curve_is_carters(curve):
+    """F_T / (kappa F_N) at xi / xi_s = 0.25, 0.5, 0.75 within 0.025 of Carter's 0.4375, 0.75,
+    0.9375: measured +0.0003, +0.0004, -0.0074 on this mesh (8 cm bulk), -0.011, -0.019,
+    -0.018 with a 4 cm bulk and -0.006, -0.011, -0.018 with 2.5 mm tread elements on it. So
+    the model's own limit lies 1 to 2 % of kappa F_N below Carter's at xi/xi_s = 0.75, and the
+    coarse bulk's error cancels part of it: Carter's is the limit a / R -> 0 of linear
+    elasticity with nu = 0.5, and here a / R = 0.044 (strains of 2 %, shear strains of
+    kappa p_0 / G = 8 % in the SVK material), nu = 0.49 leaves a normal-tangential coupling
+    (1 - 2 nu) / (2 (1 - nu)) = 0.02, and the patch is 2 to 4 % longer than Hertz's. The
+    arctan law's regularisation (nu = 1e-4 m/s against slips of 1e-2 in the slip zone) costs
+    less than 0.3 %. The curve rises and stays below kappa."""
+    _, _, _, _, points = curve
+    ratios = []
+    for r, state, _ in points:
+        ratio = state["tangential_force"] / (KAPPA * state["normal_force"])
+        print(f"Carter: xi/xi_s = {r}: F_T/(kappa F_N) = {ratio:.5f} against {carter(r):.5f}")
+        assert ratio == pytest.approx(carter(r), abs=0.025)
+        ratios.append(ratio)
+    assert ratios == sorted(ratios) and ratios[-1] < 1.0
+
+
+def test_the_adhesion_zone_is_carters(curve):
+    """The stick zone lies at the leading edge, its length 2c with c / a = 1 - xi / xi_s: 0.75,
+    0.5, 0.25 within 0.06 (a quarter of a 5 mm facet over a = 22 mm is 0.057 a). c from the
+    stick length at the quadrature points (|s| < 6.3 nu, where the regularised law reaches
+    0.9 kappa p_n: ``stick_fraction``): measured 0.767, 0.471, 0.214 here, 0.774, 0.526, 0.271
+    with a 4 cm bulk, 0.784, 0.533, 0.292 with 2.5 mm tread elements on it (the patch 4 %
+    longer than Hertz's). The span of the sticking facets' centres (``steady.json``'s
+    stick_from, stick_to) is one facet shorter than the zone: half a facet (0.11 a) short in c,
+    what the issue's 0.63 a and 0.13 a against 0.75 and 0.25 were.
+
+    Every sticking facet lies ahead of every sliding one, and the leading facet's traction is
+    below saturation (|p_t| < 0.9 kappa p_n); its slip, a mean over a facet that is partly
+    out of contact, is not a measure of sticking."""
+    _, _, a, _, points = curve
+    for r, state, rows in points:
+        c = 0.5 * state["stick_fraction"] * state["contact_length"]
+        print(f"Carter: xi/xi_s = {r}: c/a = {c / a:.4f} against {1.0 - r:.4f}")
+        assert c / a == pytest.approx(1.0 - r, abs=0.06)
+        if MPI.COMM_WORLD.rank == 0:
+            x, p_n, p_t, stick = rows[:, 0], rows[:, 2], rows[:, 3], rows[:, 5] > 0
+            assert abs(p_t[-1]) < 0.9 * KAPPA * p_n[-1], rows[-1]
+            inner = slice(0, len(x) - 1)
+            x, stick = x[inner], stick[inner]
+            assert stick.any() and not stick.all()
+            assert x[stick].min() > x[~stick].max(), rows
