@@ -17,7 +17,6 @@ mu = lambda + i n Omega, n from the mode itself.
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import ufl
 from dolfinx import fem
