@@ -254,3 +254,26 @@ def test_progress_lines_name_the_stage_the_iteration_and_the_residual(monkeypatc
     quiet = steady_solver.SteadySolver(scene, MPI.COMM_WORLD)
     quiet.static()
     assert capsys.readouterr().out == ""
+
+
+def test_a_band_short_of_max_frequency_is_said_in_the_line():
+    """Where the solves stop short of steady.max_frequency (``MAX_SOLVES``, ``MAX_PAIRS``) the
+    line says so, with the band it did cover; ``band`` of a solve without a wanted band
+    (``spectrum`` without max_frequency) reports the disc its modes reach."""
+    import types
+
+    from fenics_rolling.steady import stability
+    from fenics_rolling.steady.commands import verdict_line
+
+    covered = stability.Band(target=10.0, radius=400.0, reach_hz=63.6, wanted_hz=100.0,
+                             solves=6, pairs=600)
+    assert not covered.reached
+    mode = types.SimpleNamespace(value=complex(-1.0, 55.0), frequency_hz=55.0 / (2 * math.pi),
+                                 band=covered)
+    band = stability.band([mode])
+    assert band["reached"] is False and band["requested_hz"] == 100.0 and band["solves"] == 6
+    lead = {"real": -1.0, "imag": 55.0, "tolerance": 1e-3, "frequency_hz": 8.75,
+            "damping_ratio": 0.018, "status": "decaying", "rigid_share": 0.0}
+    line = verdict_line({"verdict": "stable", "leading_eigenvalue": lead, "band": band})
+    assert "the band 0 to 63.6 Hz covered" in line and "6 eigen-solves" in line
+    assert "steady.max_frequency = 100 Hz NOT reached" in line
