@@ -95,9 +95,12 @@ def test_free_rolling_is_a_hertz_contact(curve):
 def test_the_creep_curve_is_carters(curve):
     """F_T / (kappa F_N) at xi / xi_s = 0.25, 0.5, 0.75 within 0.025 of Carter's 0.4375, 0.75,
     0.9375: measured +0.0003, +0.0004, -0.0074 on this mesh (8 cm bulk), -0.011, -0.019,
-    -0.018 with a 4 cm bulk and -0.006, -0.011, -0.018 with 2.5 mm tread elements on it. So
-    the model's own limit lies 1 to 2 % of kappa F_N below Carter's at xi/xi_s = 0.75, and the
-    coarse bulk's error cancels part of it: Carter's is the limit a / R -> 0 of linear
+    -0.018 with a 4 cm bulk and -0.006, -0.011, -0.018 with 2.5 mm tread elements on it. The
+    friction's upwinding (``steady.forms.UPWIND``) is part of it, O(h): UPWIND 0.5 instead of
+    1 gave -0.007, -0.013, -0.014 on 5 mm and -0.006, -0.010, -0.017 on 2.5 mm. So the
+    model's own limit lies 1 to 2 % of kappa F_N below Carter's at xi/xi_s = 0.75 (with
+    kappa 0.5, nu 2e-5 m/s: -0.008, -0.011, -0.008 on 5 mm), and the coarse bulk's error
+    cancels part of it: Carter's is the limit a / R -> 0 of linear
     elasticity with nu = 0.5, and here a / R = 0.044 (strains of 2 %, shear strains of
     kappa p_0 / G = 8 % in the SVK material), nu = 0.49 leaves a normal-tangential coupling
     (1 - 2 nu) / (2 (1 - nu)) = 0.02, and the patch is 2 to 4 % longer than Hertz's. The
