@@ -5,7 +5,6 @@ another number of processes; a checkpoint of another scene is refused with one l
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 from mpi4py import MPI
 
