@@ -60,6 +60,13 @@ test: setup
 test-serial: setup
 	$(PY) -m pytest -q tests
 
+# The edit loop: serial only, without the slow-marked tests and the files that run whole
+# scenes as processes or long drives (README, "Tests and benchmarks"). CI runs `make test`.
+QUICK_LEAVES_OUT := test_demos test_steady_crosscheck test_wheel_3d test_hard_kill test_carter \
+	test_work_precision test_stability_map
+test-quick: setup
+	$(PY) -m pytest -q -m "not slow" $(foreach f,$(QUICK_LEAVES_OUT),--ignore=tests/$(f).py) tests
+
 benchmark: setup
 	$(PY) benchmarks/bench_targets.py
 	$(PY) benchmarks/bench_default.py
