@@ -24,7 +24,7 @@ export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 MPIRUN := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 mpirun --oversubscribe -n 2
 DEMO_OUT ?= results/demo
 
-.PHONY: setup demo test test-serial test-mpi benchmark study clean
+.PHONY: setup demo test test-serial test-quick benchmark study clean
 
 setup: $(VENV)/.installed
 
