@@ -18,11 +18,8 @@ mu = lambda + i n Omega, n from the mode itself.
 from __future__ import annotations
 
 import pytest
-import ufl
-from dolfinx import fem
 from mpi4py import MPI
 
-from fenics_rolling import compat
 from fenics_rolling.scene import load_scene
 from fenics_rolling.steady import stability
 from fenics_rolling.steady.eigen import quadratic_eigenpairs
@@ -50,28 +47,9 @@ def corotating_pairs(thickness: float, omega: float):
     solver.forms.omega.value = omega
     K, C, M = stability.matrices(solver)             # about u = 0
     pairs = quadratic_eigenpairs(K, C, M, nev=16, target=0.5 * omega, comm=MPI.COMM_WORLD)
-    c = p.params
-    rho, dx = c.density, p.measures.dx
-    phi, du = ufl.TrialFunction(p.V), ufl.TestFunction(p.V)
-    A = ufl.as_matrix(((0.0, -1.0), (1.0, 0.0)))
-    Y = ufl.SpatialCoordinate(p.msh) - c.centre
-    w = ufl.as_vector((-Y[1], Y[0]))
-    B = p.matrix(rho * ufl.inner(ufl.grad(phi) * w - A * phi, du) * dx)
-    a, b = fem.Function(p.V), fem.Function(p.V)
-    work = p.mass_matrix.createVecRight()
     found: dict[int, list[float]] = {}
-    for e in pairs:
-        if e.value.imag <= 0.0:
-            continue
-        stability.displacement_part(solver, e.real, a)
-        stability.displacement_part(solver, e.imag, b)
-        va, vb = compat.petsc_vector(a), compat.petsc_vector(b)
-        B.mult(vb, work)
-        lba = work.dot(va)
-        B.mult(va, work)
-        lab = work.dot(vb)
-        norm = p.body.quadratic(p.mass_matrix, a, a) + p.body.quadratic(p.mass_matrix, b, b)
-        n = (lba - lab) / norm
+    upper = [e for e in pairs if e.value.imag > 0.0]
+    for e, n in zip(upper, stability.wave_numbers(solver, upper)):
         assert abs(n - round(n)) < 0.02, n
         n = round(n)
         if abs(n) in (2, 3):

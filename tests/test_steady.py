@@ -258,9 +258,7 @@ def test_spinning_annulus_is_the_corotating_spectrum_shifted():
     rotationally invariant, so n is an integer and the shift exact only to the mesh's error:
     measured 1.8e-6 of |mu| over 6 modes (tolerance 1e-5), n within 0.02 of an integer."""
     import ufl
-    from dolfinx import fem
 
-    from fenics_rolling import compat
     from fenics_rolling.physics import materials
     from fenics_rolling.steady.eigen import quadratic_eigenpairs
 
@@ -287,26 +285,10 @@ def test_spinning_annulus_is_the_corotating_spectrum_shifted():
     corot = quadratic_eigenpairs(*(p.matrix(f) for f in forms), nev=40, target=target,
                                  comm=MPI.COMM_WORLD)
     mu = np.array([e.value for e in corot])
-    # n of each axle-frame mode: int rho [(L b) . a - (L a) . b] / int rho (a.a + b.b)
-    Y = ufl.SpatialCoordinate(p.msh) - c.centre
-    w = ufl.as_vector((-Y[1], Y[0]))
-    L = rho * ufl.inner(ufl.grad(phi) * w - A * phi, du) * dx
-    B = p.matrix(L)
-    a, b = fem.Function(p.V), fem.Function(p.V)
-    work = p.mass_matrix.createVecRight()
+    # n of each axle-frame mode (the rotation generator's quotient, stability.wave_numbers)
     checked, worst = 0, 0.0
-    for e in axle:
-        if abs(e.value) < 2.0 * omega:
-            continue               # the rigid motions, turned by the centrifugal -Omega^2 M
-        stability.displacement_part(solver, e.real, a)
-        stability.displacement_part(solver, e.imag, b)
-        va, vb = compat.petsc_vector(a), compat.petsc_vector(b)
-        B.mult(vb, work)
-        lba = work.dot(va)
-        B.mult(va, work)
-        lab = work.dot(vb)
-        norm = p.body.quadratic(p.mass_matrix, a, a) + p.body.quadratic(p.mass_matrix, b, b)
-        n = (lba - lab) / norm
+    moving = [e for e in axle if abs(e.value) >= 2.0 * omega]   # not the rigid motions,
+    for e, n in zip(moving, stability.wave_numbers(solver, moving)):  # turned by -Omega^2 M
         assert abs(n - round(n)) < 0.02, n
         shifted = e.value + 1j * round(n) * omega
         worst = max(worst, np.min(np.abs(mu - shifted)) / abs(shifted))

@@ -130,6 +130,38 @@ def rigid_shares(solver, pairs) -> list[float]:
     return shares
 
 
+def wave_numbers(solver, pairs) -> list[float]:
+    """Each mode's circumferential wave number n about the wheel's centre: for the mode
+    a + i b, n = int rho [(L b) . a - (L a) . b] / int rho (a . a + b . b), L phi = (grad phi) w
+    - A phi the rotation generator (w the rotation field about the centre, A the quarter turn).
+    A travelling wave cos(n theta - omega t) gives n; in the axle frame a mode of wave number n
+    is the co-rotating one shifted by -i n Omega."""
+    import ufl
+
+    p = solver.problem
+    rho, dx = p.params.density, p.measures.dx
+    phi, du = ufl.TrialFunction(p.V), ufl.TestFunction(p.V)
+    quarter = ufl.as_matrix(((0.0, -1.0), (1.0, 0.0)))
+    y = ufl.SpatialCoordinate(p.msh) - p.params.centre
+    w = ufl.as_vector((-y[1], y[0]))
+    L = p.matrix(rho * ufl.inner(ufl.grad(phi) * w - quarter * phi, du) * dx)
+    a, b = fem.Function(p.V), fem.Function(p.V)
+    work = p.mass_matrix.createVecRight()
+    orders = []
+    for e in pairs:
+        displacement_part(solver, e.real, a)
+        displacement_part(solver, e.imag, b)
+        va, vb = compat.petsc_vector(a), compat.petsc_vector(b)
+        L.mult(vb, work)
+        lba = work.dot(va)
+        L.mult(va, work)
+        lab = work.dot(vb)
+        norm = p.body.quadratic(p.mass_matrix, a, a) + p.body.quadratic(p.mass_matrix, b, b)
+        orders.append(float((lba - lab) / norm))
+    L.destroy()
+    return orders
+
+
 @dataclass(frozen=True)
 class Mode(EigenPair):
     """An eigenpair of ``spectrum`` with what the verdict needs to judge it."""
