@@ -31,7 +31,9 @@ import xml.etree.ElementTree as ET
 
 DIRECTORY = "fields"
 INDEX = "fields.xdmf"
-_XI = "{http://www.w3.org/2001/XInclude}include"
+#: The XInclude element of a part's mesh reference: dolfinx 0.5.2 writes the namespace as
+#: http://, 0.9 as https:// (both are replaced by the mesh itself in the index).
+_XI = {"{http://www.w3.org/2001/XInclude}include", "{https://www.w3.org/2001/XInclude}include"}
 _HEADER = '<?xml version="1.0"?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n'
 
 
@@ -69,7 +71,7 @@ def _part_grids(folder: pathlib.Path, name: str):
             for item in grid.iter("DataItem"):
                 item.text = f"{DIRECTORY}/{item.text.strip()}"
             for i, child in enumerate(list(grid)):
-                if child.tag == _XI:
+                if child.tag in _XI:
                     grid.remove(child)
                     for j, element in enumerate(shape):
                         grid.insert(i + j, copy.deepcopy(element))
