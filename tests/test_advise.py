@@ -217,6 +217,7 @@ def calibrated(tmp_path_factory):
     return runs, advise.measure(case, 1.0, load_scene(scene, SMALL).loads.ramp_time)
 
 
+@pytest.mark.slow
 @serial
 def test_the_two_level_ladder_cannot_tell_but_ranks_the_corotational_kind(calibrated):
     """The stiff wheel's mesh is the coarsest the wheel allows: its ladder has two levels and
@@ -247,6 +248,7 @@ def test_the_two_level_ladder_cannot_tell_but_ranks_the_corotational_kind(calibr
     assert linear and all("validity angle" in c["reasons"][0] for c in linear)
 
 
+@pytest.mark.slow
 @serial
 def test_where_an_estimate_misses_the_true_error_the_advice_says_it_cannot_tell(calibrated):
     """Every run of the calibration (but the linear kind's, rejected by its validity angle),

@@ -65,6 +65,7 @@ def test_a_wheel_braked_beyond_kappa_N_R_locks_and_skids_at_kappa_g_for_any_dt(k
     assert rates[2e-3] == pytest.approx(rates[1e-3], rel=1e-2)
 
 
+@pytest.mark.slow
 def test_petsc_newton_locks_the_braked_wheel_with_the_brakes_rank_one_jacobian():
     """PETSc's Newton (newtontr) with the brake's rank-1 Jacobian term (a shell Jacobian,
     GMRES preconditioned by the LU of the assembled part) solves the locked skid as the

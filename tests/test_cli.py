@@ -266,6 +266,7 @@ def test_interrupted_run_exits_130_and_leaves_readable_files(tmp_path, sig):
 
 @pytest.mark.parametrize(("kind", "law"), [(kind, "arctan") for kind in MODEL_KINDS]
                          + [("nonlinear", "coulomb")])
+@pytest.mark.slow
 def test_mpirun_two_ranks_reproduces_serial(tmp_path, kind, law):
     """The time series of a settle + drive with stick/slip on 2 ranks equals the serial one,
     for every model kind (the linear kinds gather the contact block and, by default, solve

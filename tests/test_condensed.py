@@ -55,6 +55,7 @@ def test_condensed_newton_step_solves_the_tangent_system(backend):
     assert Ty.norm() <= 1e-9 * solver.b.norm()
 
 
+@pytest.mark.slow
 @pytest.mark.mpi
 def test_condensed_solver_reproduces_newton_on_the_nonlinear_kind():
     """solver.snes_type = "condensed" solves the nonlinear kind's own residual with the stored

@@ -90,6 +90,7 @@ def _tread(sim):
     return local, X[:, 0]
 
 
+@pytest.mark.slow
 def test_locked_wheel_pushed_sticks_then_slides_at_coulomb():
     """A wheel locked by a brake (B = 3000 N m/m, four times the largest friction moment) under a
     horizontal axle force F_Z growing smoothly to 1.5 kappa W over 0.25 s, exact Coulomb.
@@ -181,6 +182,7 @@ def test_small_moment_rolls_without_slip_under_exact_coulomb():
     assert np.median(stick) > 0.5
 
 
+@pytest.mark.slow
 def test_large_moment_slides_at_kappa_n_over_m_and_arctan_converges_at_first_order():
     """Moment far above kappa N R: exact Coulomb slides with F_T = kappa F_N to round-off (1e-9)
     (measured 4e-12) and a = kappa N / m (1 %; measured 0.26 %: N oscillates about the weight).

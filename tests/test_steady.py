@@ -129,6 +129,7 @@ def test_energy_balance(driven):
     assert dissipated == pytest.approx(s["axle_power"], rel=0.02)
 
 
+@pytest.mark.slow
 def test_creep_curve_linear_then_saturated():
     """A stiff wheel rolling slowly: F_T grows linearly with a small slip input (doubling the
     slip doubles F_T to 3 %, the arctan's curvature at |s| << nu and the patch's change) and
@@ -215,6 +216,7 @@ def test_a_neutral_mode_growing_beyond_its_bar_is_unstable(driven):
     assert stability.verdict(modal, shares)["verdict"] == "stable"
 
 
+@pytest.mark.slow
 def test_stability_under_mpi_matches_serial(driven, tmp_path):
     """``fenics-rolling stability`` on 2 ranks gives the serial steady state and leading
     eigenvalue (to Newton's and the eigen-solver's tolerances: 1e-6 of the forces' and slips'
@@ -297,6 +299,7 @@ def test_spinning_annulus_is_the_corotating_spectrum_shifted():
     assert checked >= 6 and worst <= 1e-5
 
 
+@pytest.mark.slow
 def test_a_moment_friction_cannot_transmit_has_no_steady_state(tmp_path, capsys):
     """M above kappa F_N h (1450 N m/m here): the search saturates the friction and says so;
     exit status 3, steady.json records converged = false."""

@@ -125,6 +125,7 @@ def smoke(tmp_path_factory):
     return out, rows, json.loads((out / "vibrations.json").read_text())
 
 
+@pytest.mark.slow
 def test_forced_line_in_tangential_force_converges_under_dt(smoke):
     """F_T's line at the forcing frequency: at 50 Hz to a tenth of the resolution (11 Hz on
     the 0.18 s window) at every step, its amplitude converging (measured 147.9, 156.1, 158.2
@@ -146,6 +147,7 @@ def test_forced_line_in_tangential_force_converges_under_dt(smoke):
     assert abs(a[2] - a[1]) < 0.03 * a[2]
 
 
+@pytest.mark.slow
 def test_smoke_study_tells_the_step_from_the_wheel(smoke):
     """The probes' end-of-step velocities alternate from step to step (the sticking tread
     points at rho_inf = 1): a line at the Nyquist frequency 250 Hz of dt = 2 ms that is gone
