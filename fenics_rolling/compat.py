@@ -200,7 +200,6 @@ def global_dofs(V: fem.FunctionSpace) -> int:
     return V.dofmap.index_map.size_global * V.dofmap.index_map_bs
 
 
-
 #: The nodal rules on a P1 or P2 facet (reference points, weights): the quadrature points are
 #: the facet's Lagrange nodes. Interval: the trapezoidal rule, Simpson's rule; triangle: the
 #: vertex rule, and for P2 the row sums of HRZ-lumped mass (vertex 1/19, edge midpoint 16/57 of
