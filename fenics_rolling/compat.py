@@ -25,7 +25,7 @@ import inspect
 
 import numpy as np
 import ufl
-from dolfinx import common, fem, geometry
+from dolfinx import fem, geometry
 from dolfinx.io import XDMFFile
 from dolfinx.mesh import GhostMode, create_cell_partitioner
 from mpi4py import MPI
@@ -185,14 +185,6 @@ def locate_dofs_sub(V_sub, V_collapsed, dim: int, entities: np.ndarray):
     """(dofs of the parent space, dofs of the collapsed sub-space) of one component on the
     closure of mesh entities; the first are unrolled indices into the parent's dof array."""
     return fem.locate_dofs_topological((V_sub, V_collapsed), dim, entities)
-
-
-def timing(name: str) -> tuple[int, float]:
-    """(calls, wall seconds) of a named dolfinx Timer in this process: ``common.timing`` gives
-    (count, wall, user, sys) up to 0.9 and (count, timedelta) from 0.10."""
-    record = common.timing(name)
-    wall = record[1].total_seconds() if hasattr(record[1], "total_seconds") else record[1]
-    return int(record[0]), float(wall)
 
 
 def global_dofs(V: fem.FunctionSpace) -> int:

@@ -1,8 +1,12 @@
-"""Where a run's time goes: named ``dolfinx.common.Timer`` sections and a per-run profile.
+"""Where a run's time goes: named sections and a per-run profile.
 
-Every costly part of a run is timed with ``timer(section)`` (a ``dolfinx.common.Timer`` named
-``"~Rolling: <section>"``); dolfinx accumulates them process-wide, so ``Profile`` takes a
-snapshot when a run starts and reports the difference when it ends. The sections:
+Every costly part of a run is timed with ``timer(section)`` (a context manager, or ``.stop()``).
+The sections are exclusive: a section opened inside another pauses the outer one until it
+closes, so that the sections are disjoint parts of the wall time by construction (a form
+compiled lazily inside an assembly is booked to "jit" once, not to both). The clock is
+``time.perf_counter``, not ``dolfinx.common.Timer``: Debian 13's dolfinx 0.9 reports a Timer's
+wall time in whole clock ticks (five 1.3 ms sleeps timed 0.0 s there), and the sections of a
+short run then added up to more than the run. The sections:
 
 - ``mesh``: gmsh meshing and the distribution of the mesh;
 - ``jit``: form compilation (or loading from the cache) and the one-off matrix assemblies;
@@ -10,52 +14,82 @@ snapshot when a run starts and reports the difference when it ends. The sections
 - ``jacobian assembly``: the Jacobian matrix (nonlinear Newton) or the contact block (condensed);
 - ``factorisation``: LU factorisations, and the tread compliance columns of the condensed solver;
 - ``solve``: the rest of the nonlinear solver (triangular solves, SNES and Woodbury updates,
-  line search), booked by ``Profile.remainder`` as the solver's time less the sections above;
+  line search): the solver's time less the sections it opens;
 - ``rigid-body integrals``: the averages of Eq. (6) and the forces and energies of each step;
 - ``output``: CSV rows, patch rows, probes and XDMF fields;
 - ``python``: what is left of the run's wall time (the time loop, predictor, bookkeeping).
 
 The numbers are per rank; the profile reports the largest over the ranks (the slowest rank is
-what the run waits for), so the sections may add up to a little more than the total.
+what the run waits for), so on several ranks the sections may add up to a little more than the
+total.
 """
 
 from __future__ import annotations
 
-import contextlib
 import time
 
-from dolfinx import common
 from mpi4py import MPI
-
-from fenics_rolling import compat
 
 SECTIONS = ("mesh", "jit", "residual assembly", "jacobian assembly", "factorisation", "solve",
             "rigid-body integrals", "output")
-#: The sections a nonlinear solve calls; what it spends beyond them is its "solve". "jit": the
-#: exact Jacobian of the nonlinear kind is compiled when the fallback Newton first needs it,
-#: inside a solve (left out here, a cold JIT cache booked its compile twice, and the sections
-#: added up to more than the run).
-SOLVER_SECTIONS = ("residual assembly", "jacobian assembly", "factorisation", "jit")
-PREFIX = "~Rolling: "
+
+#: (calls, exclusive seconds) of each section in this process so far
+_TOTALS: dict[str, list] = {section: [0, 0.0] for section in SECTIONS}
+#: the open sections, innermost last
+_OPEN: list[_Section] = []
 
 
-def timer(section: str) -> common.Timer:
-    """A started dolfinx Timer of one profile section (use as a context manager or .stop())."""
+class _Section:
+    """One open section: books its exclusive wall time into ``_TOTALS`` when stopped."""
+
+    def __init__(self, section: str):
+        self.section = section
+        self._since = time.perf_counter()
+        if _OPEN:
+            _OPEN[-1]._pause(self._since)
+        _OPEN.append(self)
+        _TOTALS[section][0] += 1
+
+    def _pause(self, now: float) -> None:
+        _TOTALS[self.section][1] += now - self._since
+
+    def __enter__(self) -> _Section:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def stop(self) -> None:
+        """Close the section (and whatever was left open inside it); resume the outer one."""
+        if self not in _OPEN:
+            return
+        now = time.perf_counter()
+        while _OPEN:
+            inner = _OPEN.pop()
+            inner._pause(now)
+            if inner is self:
+                break
+        if _OPEN:
+            _OPEN[-1]._since = now
+
+
+def timer(section: str) -> _Section:
+    """An open profile section (use as a context manager or .stop())."""
     if section not in SECTIONS:
         raise ValueError(f"unknown profile section {section!r}; known: {', '.join(SECTIONS)}")
-    return common.Timer(PREFIX + section)
-
-
-def _total(section: str) -> tuple[int, float]:
-    """(calls, wall seconds) of one section in this process so far."""
-    try:
-        return compat.timing(PREFIX + section)
-    except RuntimeError:        # never started in this process
-        return 0, 0.0
+    return _Section(section)
 
 
 def _totals() -> dict[str, tuple[int, float]]:
-    return {section: _total(section) for section in SECTIONS}
+    """(calls, exclusive seconds) of every section in this process so far, the open ones
+    included up to now."""
+    now = time.perf_counter()
+    out = {section: tuple(entry) for section, entry in _TOTALS.items()}
+    if _OPEN:
+        top = _OPEN[-1]
+        calls, seconds = out[top.section]
+        out[top.section] = (calls, seconds + now - top._since)
+    return out
 
 
 class Profile:
@@ -65,25 +99,10 @@ class Profile:
         self.comm = comm
         self.start = time.perf_counter()
         self._base = _totals()
-        self._booked = dict.fromkeys(SECTIONS, 0.0)
-        self._booked_calls = dict.fromkeys(SECTIONS, 0)
 
     def seconds(self, section: str) -> float:
         """This rank's time in one section since the profile started."""
-        return _total(section)[1] - self._base[section][1] + self._booked[section]
-
-    @contextlib.contextmanager
-    def remainder(self, section: str = "solve", inner: tuple[str, ...] = SOLVER_SECTIONS):
-        """Book the time of the block less its time in the ``inner`` sections to ``section``."""
-        before = sum(self.seconds(name) for name in inner)
-        start = time.perf_counter()
-        try:
-            yield
-        finally:
-            elapsed = time.perf_counter() - start
-            spent = sum(self.seconds(name) for name in inner) - before
-            self._booked[section] += max(elapsed - spent, 0.0)
-            self._booked_calls[section] += 1
+        return _totals()[section][1] - self._base[section][1]
 
     def report(self, steps: int) -> dict:
         """{section: {"seconds", "calls", "ms_per_step", "share"}} with "python" and "total".
@@ -95,8 +114,8 @@ class Profile:
         steps = max(steps, 1)
         out = {}
         for section in SECTIONS:
-            count = now[section][0] - self._base[section][0] + self._booked_calls[section]
-            mine = now[section][1] - self._base[section][1] + self._booked[section]
+            count = now[section][0] - self._base[section][0]
+            mine = now[section][1] - self._base[section][1]
             seconds = self.comm.allreduce(mine, op=MPI.MAX)
             out[section] = {"seconds": seconds, "calls": count}
         out["python"] = {"seconds": max(total - sum(v["seconds"] for v in out.values()), 0.0),

@@ -264,7 +264,7 @@ class Simulation:
         u, u_n, v_n, a_n = p.u.x.array, p.u_n.x.array, p.v_n.x.array, p.a_n.x.array
         u[:] = time_integration.predictor(u_n, v_n, a_n, dt, beta, gamma)
         try:
-            with self.profile.remainder("solve"):
+            with profiling.timer("solve"):
                 result = self.solver.solve()
         finally:
             p.brake.disarm()
