@@ -4,7 +4,7 @@
 SHELL := /bin/bash
 VENV := .venv
 PY := $(VENV)/bin/python
-APT_PACKAGES := python3-dolfinx python3-petsc4py python3-mpi4py python3-gmsh python3-pytest \
+APT_PACKAGES := python3-dolfinx python3-petsc4py python3-mpi4py python3-gmsh python3-pytest python3-pytest-xdist \
 	python3-matplotlib python3-h5py python3-slepc4py python3-venv python3-setuptools python3-pip libopenblas0 \
 	openmpi-bin make
 # Pictures of the wheel: Debian 12 has no pyvista, and its venv takes pyvista and imageio from
@@ -23,6 +23,10 @@ export OMPI_ALLOW_RUN_AS_ROOT := 1
 export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
 MPIRUN := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 mpirun --oversubscribe -n 2
 DEMO_OUT ?= results/demo
+# The serial suite runs in one pytest-xdist worker per core (a test file stays on one worker,
+# so that its module fixtures are computed once), one BLAS thread each.
+TEST_JOBS ?= $(shell nproc 2>/dev/null || echo 2)
+PYTEST_SERIAL := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n $(TEST_JOBS) --dist loadfile
 
 .PHONY: setup demo test test-serial test-quick benchmark study clean
 
@@ -54,18 +58,18 @@ demo: setup
 	$(VENV)/bin/fenics-rolling plot $(DEMO_OUT)
 
 test: setup
-	$(PY) -m pytest -q tests
-	$(MPIRUN) $(PY) -m pytest -q -m mpi tests
+	$(PYTEST_SERIAL) tests
+	$(MPIRUN) $(PY) -m pytest -q -p no:xdist -m mpi tests
 
 test-serial: setup
-	$(PY) -m pytest -q tests
+	$(PYTEST_SERIAL) tests
 
 # The edit loop: serial only, without the slow-marked tests and the files that run whole
 # scenes as processes or long drives (README, "Tests and benchmarks"). CI runs `make test`.
 QUICK_LEAVES_OUT := test_demos test_steady_crosscheck test_wheel_3d test_hard_kill test_carter \
 	test_work_precision test_stability_map
 test-quick: setup
-	$(PY) -m pytest -q -m "not slow" $(foreach f,$(QUICK_LEAVES_OUT),--ignore=tests/$(f).py) tests
+	$(PYTEST_SERIAL) -m "not slow" $(foreach f,$(QUICK_LEAVES_OUT),--ignore=tests/$(f).py) tests
 
 benchmark: setup
 	$(PY) benchmarks/bench_targets.py

@@ -84,9 +84,22 @@ def petsc_vector(u: fem.Function) -> PETSc.Vec:
     return u.vector
 
 
+#: Seconds a process waits for another process's compile of the same form in the shared JIT
+#: cache (dolfinx's default, 10 s, is shorter than a cold compile of the nonlinear P2 forms:
+#: two runs started together on an empty cache, or two test workers, ended in TimeoutError).
+JIT_WAIT = 900
+
+
+def _jit_options(compiler) -> dict:
+    """The keyword of the JIT options: ``jit_params`` up to 0.6, ``jit_options`` from 0.7."""
+    names = inspect.signature(compiler).parameters
+    key = "jit_options" if "jit_options" in names else "jit_params"
+    return {key: {"timeout": JIT_WAIT}}
+
+
 def create_form(expr: ufl.Form) -> fem.FormMetaClass:
     """JIT-compile a UFL form."""
-    return fem.form(expr)
+    return fem.form(expr, **_jit_options(fem.form))
 
 
 def assemble_scalar(form: fem.FormMetaClass, comm: MPI.Comm) -> float:
@@ -150,7 +163,8 @@ def gmsh_initialize() -> None:
 def expression(expr, V: fem.FunctionSpace) -> fem.Expression:
     """Compile a UFL expression for interpolation into ``V``."""
     points = V.element.interpolation_points
-    return fem.Expression(expr, points() if callable(points) else points)
+    return fem.Expression(expr, points() if callable(points) else points,
+                          **_jit_options(fem.Expression))
 
 
 def locate_points(msh, points: np.ndarray) -> np.ndarray:

@@ -43,8 +43,27 @@ from fenics_rolling.scene import SceneError, load_scene
 #: Exit statuses of ``fenics-rolling run`` (``cli.py``), by name.
 STATUS_BY_CODE = {0: "completed", 2: "bad-input", 3: "diverged", 130: "interrupted"}
 
-ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+#: What an MPI start leaves in a process's environment for its children (Open MPI's singleton
+#: or mpirun launch, PMIx): a child that inherits it takes the parent's job for its own, and an
+#: ``mpirun`` started there exits with status 1 and no word (a test worker of pytest-xdist,
+#: started by a process that had imported mpi4py, inherited it).
+_LAUNCH_PREFIXES = ("PMIX_", "PRTE_", "OMPI_COMM_WORLD_", "OMPI_APP_CTX_", "OMPI_MCA_ess",
+                    "OMPI_MCA_orte_", "OMPI_MCA_pmix", "OMPI_MCA_prte_", "OMPI_MCA_initial_wdir",
+                    "OMPI_MCA_mpi_oversubscribe", "OMPI_MCA_shmem_RUNTIME_QUERY_hint")
+_LAUNCH_NAMES = ("OMPI_ARGV", "OMPI_COMMAND", "OMPI_FILE_LOCATION", "OMPI_FIRST_RANKS",
+                 "OMPI_NUM_APP_CTX", "OMPI_UNIVERSE_SIZE")
+
+
+def launch_environment(environ=os.environ) -> dict:
+    """The environment for a case's process: ``environ`` less an MPI start's variables, with
+    Open MPI allowed as root and one thread per process (the cases are timed)."""
+    clean = {k: v for k, v in environ.items()
+             if not (k.startswith(_LAUNCH_PREFIXES) or k in _LAUNCH_NAMES)}
+    return dict(clean, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+                OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+
+
+ENV = launch_environment()
 
 #: Overrides every case gets before its own: no field output.
 CASE_BASE = ("output.fields=false",)
