@@ -20,11 +20,19 @@ deformation). With w = (-Y_2, Y_1) and the derivative along the rotation D f = (
   against the support (the transient model's ``contact_traction``, given the velocity V), the
   axle loads on the hub (``loads.hub_traction``), gravity: the transient model's own terms.
 
-- the friction's test function is upwinded along the tread, du + tau Omega D du with
-  tau = ``UPWIND`` h_t / (2 |Omega| R) (h_t = mesh.tread_size): in the stick zone the friction
-  is a dashpot 2 kappa p_n / (pi nu) on s, a first-order transport along the tread ~1e4 times
-  stiffer than the tyre, and Galerkin's stick zone oscillates from mesh to mesh. The
-  upwinding's own dissipation, O(h), is a measure of its own (``upwind_power``).
+- streamline upwinding along the tread: in the stick zone the friction is a dashpot
+  2 kappa p_n / (pi nu) on s, a first-order transport along the tread ~1e4 times stiffer than
+  the tyre, and Galerkin's stick zone oscillates from mesh to mesh. The friction's test
+  function is shifted upstream, du + tau Omega D du with tau = ``UPWIND`` h_t / (2 |Omega| R)
+  (h_t = mesh.tread_size), an O(h) inconsistency: F_T at 1.5 % overspin on the default wheel
+  spreads by 4.2 % and 1.5 % of F_N over UPWIND 0.5 ... 2 at h_t = 1 cm and 5 mm
+  (``studies/upwind_convergence.py``). Its power on the particle velocity is a measure of its
+  own (``upwind_power``). ``consistent=True`` upwinds the tread's whole boundary equation
+  P N = t instead (P N the bulk's first Piola traction, elastic and viscous), which vanishes at
+  the exact solution: the spread falls to 2.3 % and 0.40 %. It is not the default: its
+  linearisation is not conservative (the undamped frictionless rolling wheel's 474 rad/s pair
+  grew at Re lambda = +0.036 1/s, the spinning annulus' Bryan factor moved by 1 %), and the
+  stability verdict would inherit that.
 
 Steady rolling is u_t = u_tt = 0: then only the centrifugal term and D are new. The time
 derivatives are kept (as Functions that are zero in the steady state) so that the same residual
@@ -42,8 +50,7 @@ from fenics_rolling import compat
 from fenics_rolling.physics import contact, forms, kinematics, loads, materials
 
 
-#: Factor on the streamline upwinding of the friction (0: Galerkin). 0.5 and 2 gave F_T 3151
-#: and 2800 N/m against 3047 at 1 (1 % overspin, h_t = 1 cm), all converging with h.
+#: Factor on the streamline upwinding along the tread (0: Galerkin).
 UPWIND = 1.0
 
 
@@ -56,7 +63,10 @@ class SteadyForms:
     """The residual of the axle-frame motion and its derivatives, on a ``RollingProblem``'s mesh
     (its parameters, measures, loads and boundary terms); Omega and v are fem.Constants."""
 
-    def __init__(self, problem):
+    def __init__(self, problem, consistent: bool = False):
+        """``consistent``: upwind the tread's whole boundary equation P N = t rather than the
+        friction's test function alone (module docstring: a study's option, not the
+        default)."""
         self.problem = problem
         msh, c, m = problem.msh, problem.params, problem.measures
         gdim = self.gdim = problem.gdim
@@ -102,15 +112,21 @@ class SteadyForms:
         _, hub = problem.boundary_terms(u, self.velocity, du)
         self.traction = traction = forms.contact_traction(
             X, u, self.velocity, c.level, c.modulus, problem.law, problem.support_factor(u))
-        # streamline upwinding of the friction along the tread: the test function shifted
-        # upstream by half an element's transit time, tau = h / (2 |Omega| R)
+        # streamline upwinding along the tread: the test function shifted upstream by half an
+        # element's transit time, tau = h / (2 |Omega| R)
         self.upwind = fem.Constant(msh, np.float64(UPWIND))
         h = problem.scene.mesh.tread_size
         speed_t = abs(Om) * problem.scene.wheel.outer_radius + 1e-12
         tau = self.upwind * h / (2.0 * speed_t)
-        bedding = -(traction[1] * du[1] + traction[0] * (du[0] + tau * Om * D(du)[0])) * m.ds_tread
+        N = ufl.FacetNormal(msh)
+        S = materials.svk_stress(kinematics.green_strain(u), c.lame_lambda, c.lame_mu)
+        # the tread's boundary equation P N - t = 0 (P N: the bulk's traction per reference
+        # length, elastic and viscous), or the friction's part -t_x alone
+        boundary = (F * (S + self.viscous_stress) * N - traction if consistent
+                    else -ufl.as_vector((traction[0],) + (0.0,) * (gdim - 1)))
+        bedding = (-ufl.inner(traction, du) + tau * Om * ufl.inner(boundary, D(du))) * m.ds_tread
         # its power on the particle velocity V (D V from Z: D V = Omega (D w + D Z))
-        self.upwind_power = -(traction[0] * tau * Om * Om * (-Y[0] + D(z)[0])) * m.ds_tread
+        self.upwind_power = tau * Om * Om * ufl.inner(boundary, -Y + D(z)) * m.ds_tread
         self.residual = (inertia(rho, dx) + inertia(c.line_mass, ds_hub)
                          + forms.delta_W_int(u, du, c.lame_lambda, c.lame_mu, dx)
                          + ufl.inner(F * self.viscous_stress, ufl.grad(du)) * dx
@@ -121,7 +137,6 @@ class SteadyForms:
         trial = ufl.TrialFunction(self.W)
         self.jacobian = ufl.derivative(self.residual, self.x, trial)
         # the residual's derivatives with respect to the two axle unknowns F_Z and M
-        N = ufl.FacetNormal(msh)
         self.d_axle_force = -ufl.inner(e1, du) / c.hub_length * ds_hub
         self.d_moment = -ufl.inner(loads.moment_traction(N, u, c.hub_area), du) * ds_hub
 

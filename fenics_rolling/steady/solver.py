@@ -65,7 +65,9 @@ class NoSteadyState(RuntimeError):
 class SteadySolver:
     """Steady rolling states of one scene (2D), reached by continuation from the static one."""
 
-    def __init__(self, scene, comm: MPI.Comm = MPI.COMM_WORLD, progress: bool = False):
+    def __init__(self, scene, comm: MPI.Comm = MPI.COMM_WORLD, progress: bool = False,
+                 consistent: bool = False):
+        """``consistent``: the upwinding of ``forms.SteadyForms``."""
         from fenics_rolling.models import create_problem
 
         #: progress lines on rank 0 (stage, Omega, v, Newton iteration, |R|) every few seconds
@@ -84,7 +86,7 @@ class SteadySolver:
                                                                           initial_gap=0.0))
         self.comm = comm
         self.problem = p = create_problem(self.scene, comm)
-        self.forms = f = SteadyForms(p)
+        self.forms = f = SteadyForms(p, consistent)
         self._residual = compat.create_form(f.residual)
         self.jacobian_form = compat.create_form(f.jacobian)
         self._d_moment = compat.create_form(f.d_moment)
