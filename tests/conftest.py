@@ -88,6 +88,23 @@ def pytest_configure(config):
             config.pluginmanager.unregister(reporter)
 
 
+#: The costliest files, run first (seconds on one of two pytest-xdist workers, warm cache): a
+#: file stays on one worker (``--dist loadfile``), and in name order the 3D file came last and
+#: ran alone for minutes while the other worker idled.
+COSTLY_FIRST = ("test_wheel_3d.py", "test_demos.py", "test_vibrations.py", "test_cli.py",
+                "test_carter.py", "test_steady.py", "test_hard_kill.py", "test_steady_inputs.py",
+                "test_dynamics.py", "test_advise.py", "test_braking.py", "test_models.py",
+                "test_condensed.py", "test_checkpoint.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    """The costliest files first (``COSTLY_FIRST``), the others after in name order."""
+    rank = {name: i for i, name in enumerate(COSTLY_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name if hasattr(item, "path")
+                                         else pathlib.Path(str(item.fspath)).name,
+                                         len(COSTLY_FIRST)))
+
+
 # -- run against run: every column on the scale of the physics it measures ----------------------
 #
 # Two runs of one scene that should agree (serial and 2 ranks, resumed and uninterrupted, two
