@@ -79,22 +79,25 @@ class TimeSeries:
         self.alpha_unwrapped = 0.0
         self._alpha_wrapped = 0.0
 
-    def energies(self, t: float) -> dict:
-        """Kinetic, strain, bedding and (ramped) gravity energy at the stored state."""
+    def energies(self, t: float, scalars: dict | None = None) -> dict:
+        """Kinetic, strain, bedding and (ramped) gravity energy at the stored state
+        (``scalars``: the problem's ``scalars()``, if taken already)."""
         p = self.problem
-        e = {"kinetic_energy": p.kinetic_energy(), "strain_energy": p.scalar("strain_energy"),
-             "bedding_energy": p.scalar("bedding_energy"),
+        s = p.scalars() if scalars is None else scalars
+        e = {"kinetic_energy": p.kinetic_energy(), "strain_energy": s["strain_energy"],
+             "bedding_energy": s["bedding_energy"],
              "gravity_potential": p.gravity_potential()}
         e["gravity_energy"] = smooth_ramp(t, self.scene.loads.ramp_time) * e["gravity_potential"]
         e["total"] = e["kinetic_energy"] + e["strain_energy"] + e["gravity_energy"]
         return e
 
-    def works(self) -> dict:
+    def works(self, scalars: dict | None = None) -> dict:
         """The works of the last step's forces over its increment (J/m; see module doc)."""
         p = self.problem
-        return {"external": p.scalar("external_work"), "bedding": p.scalar("bedding_work"),
-                "viscous": p.scalar("viscous_work"),
-                "friction": p.scalar("friction_work"), "settle": p.settle_work()}
+        s = p.scalars() if scalars is None else scalars
+        return {"external": s["external_work"], "bedding": s["bedding_work"],
+                "viscous": s["viscous_work"],
+                "friction": s["friction_work"], "settle": p.settle_work()}
 
     def row(self, t: float, phase: str, dt: float, iterations: int, retries: int) -> dict:
         """The time-series row of the stored state at t after a step of length dt (the forces
@@ -102,8 +105,9 @@ class TimeSeries:
         audit. The moment is the one the step applied (at t_{n+1-alpha_f})."""
         p, sc, audit = self.problem, self.scene, self.audit
         body = p.rigid_body()
-        e = self.energies(t)
-        audit.book(e, self.works(), smooth_ramp(t, sc.loads.ramp_time))
+        s = p.scalars()
+        e = self.energies(t, s)
+        audit.book(e, self.works(s), smooth_ramp(t, sc.loads.ramp_time))
         # unwrap the best-fit angle; alpha and omega are positive for forward (clockwise) rolling
         jump = body.angle_wrapped - self._alpha_wrapped
         jump -= 2.0 * math.pi * round(jump / (2.0 * math.pi))
@@ -113,22 +117,20 @@ class TimeSeries:
         height = body.centre[1] - sc.bedding.level
         slip = body.velocity[0] - omega * height
         reference = max(abs(body.velocity[0]), abs(omega * height))
-        F_N = p.scalar("normal_force")
-        F_T = p.scalar("tangential_force")
-        contact = p.scalar("contact_length")
+        F_N, F_T, contact = s["normal_force"], s["tangential_force"], s["contact_length"]
         row = {
             "t": t, "phase": phase, "z1": body.centre[0], "z2": body.centre[1],
             "alpha": -self.alpha_unwrapped, "v1": body.velocity[0], "v2": body.velocity[1],
             "omega": omega, "slip_velocity": slip,
             "slip_ratio": slip / reference if reference > 1e-9 else 0.0,
-            "patch_slip_velocity": (p.scalar("pressure_slip") / F_N
+            "patch_slip_velocity": (s["pressure_slip"] / F_N
                                     if F_N > 1e-12 * p.force_scale else float("nan")),
             # the forces' level n+1-alpha_f: t_n + (1 - alpha_f) dt
             "force_time": t - float(p.integrator.alpha_f.value) * dt,
             "normal_force": F_N, "tangential_force": F_T,
             "friction_ratio": F_T / F_N if F_N > 1e-12 * p.force_scale else float("nan"),
             "contact_length": contact,
-            "stick_fraction": p.scalar("stick_length") / contact if contact > 0 else float("nan"),
+            "stick_fraction": s["stick_length"] / contact if contact > 0 else float("nan"),
             "moment": float(p.loads.moment.value),
             "kinetic_energy": e["kinetic_energy"], "strain_energy": e["strain_energy"],
             "bedding_energy": e["bedding_energy"], "gravity_energy": e["gravity_energy"],
@@ -142,7 +144,7 @@ class TimeSeries:
             # lateral slip: the rigid motion's velocity along z at the contact point
             # (z1, level, z3): v3 + (omega x r)_z with r = (0, -h, 0)
             row.update({"z3": body.centre[2], "v3": body.velocity[2],
-                        "lateral_force": p.scalar("lateral_force"),
+                        "lateral_force": s["lateral_force"],
                         "lateral_slip": body.velocity[2] - body.omega_x * height,
                         "camber": body.camber, "yaw": body.yaw})
         return row

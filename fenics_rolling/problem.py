@@ -22,6 +22,7 @@ from fenics_rolling import compat, geometry, profiling
 from fenics_rolling.braking import ImplicitBrake
 from fenics_rolling.physics import contact, forms, kinematics, loads, materials, time_integration
 from fenics_rolling.rigid_body import RigidBody, RigidBodyIntegrals
+from fenics_rolling.scalar_set import ScalarSet
 from fenics_rolling.scene import Scene
 
 
@@ -111,10 +112,10 @@ class RollingProblem:
         """The discrete hub's length and area into the Constants the axle loads use, so that
         F_G, F_Z, M and the axle mass sum exactly on any mesh (degree 1 cuts the circle short)."""
         c = self.params
-        length, area = (compat.assemble_scalar(compat.create_form(f), self.comm) for f in
-                        loads.hub_geometry(ufl.SpatialCoordinate(self.msh),
-                                           ufl.FacetNormal(self.msh), c.centre,
-                                           self.measures.ds_hub))
+        hub = loads.hub_geometry(ufl.SpatialCoordinate(self.msh), ufl.FacetNormal(self.msh),
+                                 c.centre, self.measures.ds_hub)
+        values = ScalarSet(self.msh, dict(enumerate(hub)), self.comm).evaluate()
+        length, area = values[0], values[1]
         c.hub_length.value = length
         c.hub_area.value = area
         c.line_mass.value = self.scene.loads.axle_mass / length
@@ -215,7 +216,7 @@ class RollingProblem:
         }
         if self.gdim == 3:
             scalars["lateral_force"] = traction[2] * m.ds_tread
-        self._scalar_forms = {k: compat.create_form(f) for k, f in scalars.items()}
+        self._scalars = ScalarSet(self.msh, scalars, self.comm)     # one JIT module
         # Contact pressure for the XDMF output (interpolated at the P-k nodes), with the
         # displacement it is drawn on (the stored state).
         self._pressure_expr = compat.expression(contact.bedding_pressure(y, c.level, c.modulus),
@@ -241,13 +242,22 @@ class RollingProblem:
         c = float(self.integrator.settle_damping.value)
         return c * self.body.quadratic(self.mass_matrix, self.v_force, self.du) if c else 0.0
 
+    def scalars(self) -> dict[str, float]:
+        """Every scalar diagnostic of ``_build_scalars`` by name, in one assembly. The strain
+        energy and the viscous work are the model's (a linearised kind's are those of its K)."""
+        values = self._scalars.evaluate()
+        for name in values:
+            own = self.model.scalar(name)
+            if own is not None:
+                values[name] = own
+        return values
+
     def scalar(self, name: str) -> float:
-        """One named scalar diagnostic (``_build_scalars``). The strain energy and the viscous
-        work are the model's (a linearised kind's are those of its K)."""
+        """One named scalar diagnostic (``scalars``; the time loop takes them all at once)."""
         value = self.model.scalar(name)
         if value is not None:
             return value
-        return compat.assemble_scalar(self._scalar_forms[name], self.comm)
+        return self._scalars.evaluate()[name]
 
     def kinetic_energy(self) -> float:
         """1/2 int rho |v|^2 dX, axle mass included (J/m)."""

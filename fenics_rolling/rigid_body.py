@@ -22,6 +22,7 @@ from dolfinx import fem
 
 from fenics_rolling import compat
 from fenics_rolling.physics import kinematics
+from fenics_rolling.scalar_set import ScalarSet
 
 
 @dataclasses.dataclass
@@ -62,14 +63,21 @@ class RigidBodyIntegrals:
         X = ufl.SpatialCoordinate(msh)
         phi, trial = ufl.TestFunction(V), ufl.TrialFunction(V)
         one = fem.Constant(msh, np.float64(1.0))
-        scalar = lambda f: compat.assemble_scalar(compat.create_form(f), comm)  # noqa: E731
-        self.mass = scalar(rho * one * dx)
         gdim = self.gdim
-        self.mass_centre = tuple(scalar(rho * X[i] * dx) / self.mass for i in range(gdim))
+        # the mass and its first moments, then the second moments about the centre: two
+        # compiled forms (``ScalarSet``)
+        first = ScalarSet(msh, {"mass": rho * one * dx,
+                                **{i: rho * X[i] * dx for i in range(gdim)}}, comm).evaluate()
+        self.mass = first["mass"]
+        self.mass_centre = tuple(first[i] / self.mass for i in range(gdim))
         params.mass_centre.value[:] = self.mass_centre
         Xc = X - params.mass_centre
         Xc_xy, phi_xy = ufl.as_vector((Xc[0], Xc[1])), ufl.as_vector((phi[0], phi[1]))
-        self.inertia0 = scalar(rho * ufl.inner(Xc_xy, Xc_xy) * dx)
+        second = {"inertia0": rho * ufl.inner(Xc_xy, Xc_xy) * dx}
+        if gdim == 3:
+            second.update({(i, j): rho * Xc[i] * Xc[j] * dx for i in range(3) for j in range(3)})
+        second = ScalarSet(msh, second, comm).evaluate()
+        self.inertia0 = second["inertia0"]
         linear = {axis: rho * phi[i] * dx for i, axis in enumerate("xyz"[:gdim])}
         linear.update({
             "cos": rho * ufl.inner(Xc_xy, phi_xy) * dx,
@@ -84,8 +92,7 @@ class RigidBodyIntegrals:
                     linear[f"H{i}{j}"] = rho * phi[i] * Xc[j] * dx
             linear["Lx"] = rho * (Xc[1] * phi[2] - Xc[2] * phi[1]) * dx
             linear["Ly"] = rho * (Xc[2] * phi[0] - Xc[0] * phi[2]) * dx
-            self.H0 = np.array([[scalar(rho * Xc[i] * Xc[j] * dx) for j in range(3)]
-                                for i in range(3)])
+            self.H0 = np.array([[second[i, j] for j in range(3)] for i in range(3)])
         self.vectors = {k: compat.assemble_vector_new(compat.create_form(f))
                         for k, f in linear.items()}
         mass = rho * ufl.inner(trial, phi) * dx

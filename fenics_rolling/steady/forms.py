@@ -108,16 +108,17 @@ class SteadyForms:
         self.viscous_stress = materials.kelvin_voigt_stress(E_rate, c.lame_lambda, c.lame_mu,
                                                             c.retardation_time)
         self.strain_rate = E_rate
-        young = problem.scene.material.young_modulus
+        young = fem.Constant(msh, np.float64(problem.scene.material.young_modulus))
         _, hub = problem.boundary_terms(u, self.velocity, du)
         self.traction = traction = forms.contact_traction(
             X, u, self.velocity, c.level, c.modulus, problem.law, problem.support_factor(u))
         # streamline upwinding along the tread: the test function shifted upstream by half an
         # element's transit time, tau = h / (2 |Omega| R)
         self.upwind = fem.Constant(msh, np.float64(UPWIND))
-        h = problem.scene.mesh.tread_size
-        speed_t = abs(Om) * problem.scene.wheel.outer_radius + 1e-12
-        tau = self.upwind * h / (2.0 * speed_t)
+        # h_t and R as Constants: one compile serves every mesh and wheel of a law and degree
+        h = fem.Constant(msh, np.float64(problem.scene.mesh.tread_size))
+        radius = fem.Constant(msh, np.float64(problem.scene.wheel.outer_radius))
+        tau = self.upwind * h / (2.0 * (abs(Om) * radius + 1e-12))
         N = ufl.FacetNormal(msh)
         S = materials.svk_stress(kinematics.green_strain(u), c.lame_lambda, c.lame_mu)
         # the tread's boundary equation P N - t = 0 (P N: the bulk's traction per reference

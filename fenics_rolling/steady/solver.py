@@ -40,6 +40,7 @@ from petsc4py import PETSc
 from fenics_rolling import compat, geometry
 from fenics_rolling.physics.contact import rigid_winkler_half_width, stick_velocity
 from fenics_rolling.physics.friction import EXACT, VELOCITY_DEPENDENT
+from fenics_rolling.scalar_set import ScalarSet
 from fenics_rolling.steady.forms import SteadyForms
 
 #: Load factors of the static solve that starts every continuation (Omega = v = 0).
@@ -101,7 +102,7 @@ class SteadySolver:
         self.ksp.getPC().setFactorSolverType("mumps")
         self.ksp.setFromOptions()
         self._velocity = compat.expression(f.velocity, p.V)
-        self._powers = {k: compat.create_form(v) for k, v in f.power_forms().items()}
+        self._powers = ScalarSet(p.msh, f.power_forms(), comm)    # one JIT module
         self.axle_force = 0.0
         self.moment = 0.0
         self.iterations = 0
@@ -427,7 +428,7 @@ class SteadySolver:
         """The steady state's measures (the time series' definitions; SI units, per metre)."""
         p, sc = self.problem, self.scene
         self.update_fields()
-        m = {k: compat.assemble_scalar(f, self.comm) for k, f in self._powers.items()}
+        m = self._powers.evaluate()
         # the rigid body of Eq. (6) as the time series has it, with the exact velocity V (a
         # nodal interpolation of V = v e_1 + Omega F w would depend on the partition)
         body = p.body.motion(p.u_force, p.v_force)
