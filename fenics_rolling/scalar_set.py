@@ -32,12 +32,12 @@ class ScalarSet:
         integrals = [integral.reconstruct(integrand=integral.integrand() * q[i])
                      for i, name in enumerate(self.names) for integral in forms[name].integrals()]
         self.form = compat.create_form(ufl.Form(integrals))
-        self.vector = compat.assemble_vector_new(self.form)
+        self._values = compat.assemble_vector_new(self.form)
         self._count = count
 
     def evaluate(self) -> dict[str, float]:
         """{name: value} at the current coefficients (collective)."""
-        compat.assemble_vector_into(self.vector, self.form)
-        local = self.vector.array_r.reshape(-1, self._count).sum(axis=0)
+        compat.assemble_vector_into(self._values, self.form)
+        local = self._values.array_r.reshape(-1, self._count).sum(axis=0)
         total = self.comm.allreduce(local, op=MPI.SUM)
         return {name: float(total[i]) for i, name in enumerate(self.names)}
