@@ -97,12 +97,37 @@ COSTLY_FIRST = ("test_wheel_3d.py", "test_demos.py", "test_vibrations.py", "test
                 "test_condensed.py", "test_checkpoint.py")
 
 
+def _cost_rank(path: str) -> int:
+    """The place of a test file in ``COSTLY_FIRST`` (the others after it)."""
+    name = pathlib.Path(str(path).split("::", 1)[0]).name
+    return COSTLY_FIRST.index(name) if name in COSTLY_FIRST else len(COSTLY_FIRST)
+
+
 def pytest_collection_modifyitems(config, items):
     """The costliest files first (``COSTLY_FIRST``), the others after in name order."""
-    rank = {name: i for i, name in enumerate(COSTLY_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name if hasattr(item, "path")
-                                         else pathlib.Path(str(item.fspath)).name,
-                                         len(COSTLY_FIRST)))
+    items.sort(key=lambda item: _cost_rank(item.nodeid))
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config, log):
+    """``--dist loadfile`` handing out the files in ``COSTLY_FIRST`` order: pytest-xdist 3.6
+    (Debian 13) sorts them by their number of tests instead, 3.1 (Debian 12) keeps the
+    collection's order."""
+    if config.getoption("dist") != "loadfile":
+        return None
+    from xdist.scheduler import LoadFileScheduling
+
+    class CostlyFirst(LoadFileScheduling):
+        _ordered = False
+
+        def _assign_work_unit(self, node):
+            if not self._ordered:
+                for scope in sorted(self.workqueue, key=_cost_rank):
+                    self.workqueue.move_to_end(scope)
+                self._ordered = True
+            super()._assign_work_unit(node)
+
+    return CostlyFirst(config, log)
 
 
 # -- run against run: every column on the scale of the physics it measures ----------------------
