@@ -31,7 +31,7 @@ from fenics_rolling.post.compare import compare_runs
 from fenics_rolling.scene import load_scene
 
 comm = MPI.COMM_WORLD
-quick = ["time.drive_time=0.1", "mesh.size=0.02", "mesh.tread_size=0.02"] \
+quick = ["time.drive_time=0.05", "mesh.size=0.02", "mesh.tread_size=0.02"] \
     if os.environ.get("CI") else []
 root = pathlib.Path("results") / "demo_linear_vs_nonlinear"
 kinds = ("nonlinear", "linear-corotational", "linear")

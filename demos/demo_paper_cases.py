@@ -30,8 +30,8 @@ from fenics_rolling.scene import load_scene
 
 comm = MPI.COMM_WORLD
 here = pathlib.Path(__file__).resolve().parent
-quick = ["mesh.size=0.02", "mesh.tread_size=0.02", "time.settle_time=0.1",
-         "loads.ramp_time=0.04", "time.drive_time=0.1", "output.fields=false"] \
+quick = ["mesh.size=0.02", "mesh.tread_size=0.02", "time.settle_time=0.06",
+         "loads.ramp_time=0.04", "time.drive_time=0.05", "output.fields=false"] \
     if os.environ.get("CI") else []
 root = pathlib.Path("results") / "demo_paper_cases"
 cases = ("driving", "braking", "towed", "free_rolling")

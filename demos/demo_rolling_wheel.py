@@ -30,7 +30,7 @@ from fenics_rolling.solvers import select
 from fenics_rolling.summary import summarise
 
 comm = MPI.COMM_WORLD
-overrides = ["time.drive_time=0.1", "mesh.size=0.02", "mesh.tread_size=0.02"] \
+overrides = ["time.drive_time=0.05", "mesh.size=0.02", "mesh.tread_size=0.02"] \
     if os.environ.get("CI") else []
 scene = load_scene(None, overrides)
 folder = run_folder.prepare(pathlib.Path("results") / "demo_rolling_wheel", True, comm)
