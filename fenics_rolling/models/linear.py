@@ -61,12 +61,22 @@ class StoredTangent:
         phi, trial = ufl.TestFunction(problem.V), ufl.TrialFunction(problem.V)
         _, u_f, v_f = problem.time_levels()
         contact_terms, hub_terms = problem.boundary_terms(u_f, v_f, phi)
+        self._boundary_terms, self._boundary_form = contact_terms + hub_terms, None
         with profiling.timer("jit"):
-            self.boundary_form = compat.create_form(contact_terms + hub_terms)
             self.contact_jacobian_form = compat.create_form(
                 ufl.derivative(contact_terms, problem.u, trial))
             sigma = materials.hooke_stress(ufl.sym(ufl.grad(trial)), c.lame_lambda, c.lame_mu)
             self.K = problem.matrix(ufl.inner(sigma, ufl.sym(ufl.grad(phi))) * m.dx)
+
+    @property
+    def boundary_form(self):
+        """The boundary terms' residual (bedding, friction, axle loads), compiled when first
+        asked for: the linear kinds' residual needs it, the nonlinear kind's condensed solver
+        does not (its residual is the model's own), and it is a law's costliest compile."""
+        if self._boundary_form is None:
+            with profiling.timer("jit"):
+                self._boundary_form = compat.create_form(self._boundary_terms)
+        return self._boundary_form
 
     def coefficients(self) -> tuple[float, float]:
         """(a_M, a_K) of the bulk tangent a_M M + a_K K at the integrator's current values."""

@@ -80,7 +80,11 @@ class CondensedNewton:
         self.tangent = tangent
         self.comm = problem.comm
         self.atol, self.rtol, self.max_iterations = atol, rtol, max_iterations
-        self.b = compat.assemble_vector_new(tangent.boundary_form)   # ghosted, for assembly
+        # a ghosted vector of the residual's layout (the nonlinear kind's own residual form:
+        # the stored tangent's boundary form is then never compiled)
+        residual_form = getattr(problem.model, "residual_form", None)
+        self.b = compat.assemble_vector_new(tangent.boundary_form if residual_form is None
+                                            else residual_form)
         self._rb = tangent.K.createVecLeft()
         self._y = tangent.K.createVecLeft()
         self._u_start = tangent.K.createVecLeft()
