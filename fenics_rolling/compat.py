@@ -85,8 +85,10 @@ def petsc_vector(u: fem.Function) -> PETSc.Vec:
 
 
 #: Seconds a process waits for another process's compile of the same form in the shared JIT
-#: cache (dolfinx's default, 10 s, is shorter than a cold compile of the nonlinear P2 forms:
-#: two runs started together on an empty cache, or two test workers, ended in TimeoutError).
+#: cache. dolfinx's default, 10 s, then raises TimeoutError; a form compiled in at most 1.9 s
+#: on the idle 2-core machine (the suite's 321 modules), but two test workers, or runs started
+#: together on an empty cache, load the machine and compile 3D P2 forms, and a lost wait
+#: would fail a run for no reason of its own.
 JIT_WAIT = 900
 
 
