@@ -79,11 +79,10 @@ class TimeSeries:
         self.alpha_unwrapped = 0.0
         self._alpha_wrapped = 0.0
 
-    def energies(self, t: float, scalars: dict | None = None) -> dict:
-        """Kinetic, strain, bedding and (ramped) gravity energy at the stored state
-        (``scalars``: the problem's ``scalars()``, if taken already)."""
+    def energies(self, t: float, s: dict) -> dict:
+        """Kinetic, strain, bedding and (ramped) gravity energy at the stored state (``s``: the
+        problem's ``scalars()``)."""
         p = self.problem
-        s = p.scalars() if scalars is None else scalars
         e = {"kinetic_energy": p.kinetic_energy(), "strain_energy": s["strain_energy"],
              "bedding_energy": s["bedding_energy"],
              "gravity_potential": p.gravity_potential()}
@@ -91,10 +90,10 @@ class TimeSeries:
         e["total"] = e["kinetic_energy"] + e["strain_energy"] + e["gravity_energy"]
         return e
 
-    def works(self, scalars: dict | None = None) -> dict:
-        """The works of the last step's forces over its increment (J/m; see module doc)."""
+    def works(self, s: dict) -> dict:
+        """The works of the last step's forces over its increment (J/m; see module doc; ``s``:
+        the problem's ``scalars()``)."""
         p = self.problem
-        s = p.scalars() if scalars is None else scalars
         return {"external": s["external_work"], "bedding": s["bedding_work"],
                 "viscous": s["viscous_work"],
                 "friction": s["friction_work"], "settle": p.settle_work()}

@@ -25,6 +25,9 @@ from fenics_rolling.rigid_body import RigidBody, RigidBodyIntegrals
 from fenics_rolling.scalar_set import ScalarSet
 from fenics_rolling.scene import Scene
 
+#: The scalar diagnostics integrated over the bulk (``RollingProblem.scalars``).
+BULK_SCALARS = ("strain_energy", "viscous_work")
+
 
 class RollingProblem:
     """One scene's wheel on its mesh: state, shared forms and diagnostics (see module doc)."""
@@ -216,7 +219,11 @@ class RollingProblem:
         }
         if self.gdim == 3:
             scalars["lateral_force"] = traction[2] * m.ds_tread
-        self._scalars = ScalarSet(self.msh, scalars, self.comm)     # one JIT module
+        # two compiled forms: the bulk integrals, which a linearised kind takes from its K
+        # instead (``model.scalar``; not assembled over the bulk in its time loop), and the rest
+        bulk = {name: scalars.pop(name) for name in BULK_SCALARS}
+        self._bulk_scalars = ScalarSet(self.msh, bulk, self.comm)
+        self._scalars = ScalarSet(self.msh, scalars, self.comm)
         # Contact pressure for the XDMF output (interpolated at the P-k nodes), with the
         # displacement it is drawn on (the stored state).
         self._pressure_expr = compat.expression(contact.bedding_pressure(y, c.level, c.modulus),
@@ -242,21 +249,22 @@ class RollingProblem:
         c = float(self.integrator.settle_damping.value)
         return c * self.body.quadratic(self.mass_matrix, self.v_force, self.du) if c else 0.0
 
+    def _bulk_values(self) -> dict[str, float]:
+        """The strain energy and the viscous work: the model's where it has them (a
+        linearised kind's, those of its K), else the nonlinear integrals."""
+        own = {name: self.model.scalar(name) for name in BULK_SCALARS}
+        if any(value is None for value in own.values()):
+            return self._bulk_scalars.evaluate()
+        return own
+
     def scalars(self) -> dict[str, float]:
-        """Every scalar diagnostic of ``_build_scalars`` by name, in one assembly. The strain
-        energy and the viscous work are the model's (a linearised kind's are those of its K)."""
-        values = self._scalars.evaluate()
-        for name in values:
-            own = self.model.scalar(name)
-            if own is not None:
-                values[name] = own
-        return values
+        """Every scalar diagnostic of ``_build_scalars`` by name (one or two assemblies)."""
+        return {**self._scalars.evaluate(), **self._bulk_values()}
 
     def scalar(self, name: str) -> float:
         """One named scalar diagnostic (``scalars``; the time loop takes them all at once)."""
-        value = self.model.scalar(name)
-        if value is not None:
-            return value
+        if name in BULK_SCALARS:
+            return self._bulk_values()[name]
         return self._scalars.evaluate()[name]
 
     def kinetic_energy(self) -> float:
