@@ -32,11 +32,52 @@ class WheelMesh:
     hub_radius: float
 
 
-def _grade_towards_tread(model, entity_list: str, tread, size, tread_size, distance) -> None:
+@dataclasses.dataclass(frozen=True)
+class Patch:
+    """A finer zone at the bottom of the reference mesh, where the contact patch of steady
+    rolling stays (the axle frame does not turn; ``steady`` only).
+
+    Element size ``size`` within ``distance`` of the bottom line (x = c_x, y = c_y - R; all z in
+    3D), growing linearly to the mesh's size over ``grading`` beyond it and by ``depth_rate``
+    per metre of depth below the tread (a surface layer: the patch's field is near the
+    surface). Defaults of the design note: growth <= 1.3 between neighbours."""
+
+    size: float
+    distance: float
+    depth_rate: float = 0.3
+
+    def grading(self, coarse: float) -> float:
+        """The length over which the size grows from ``size`` to ``coarse`` (m)."""
+        return max(coarse - self.size, 0.0) / self.depth_rate
+
+    def size_field(self, centre, outer_radius, coarse) -> str:
+        """gmsh MathEval expression of the element size in the patch zone (m)."""
+        cx, cy = centre
+        depth = f"({outer_radius}-Sqrt((x-({cx}))^2+(y-({cy}))^2))"
+        rho = f"Sqrt((x-({cx}))^2+(y-({cy - outer_radius}))^2)"
+        grade = max(self.grading(coarse), 1e-12)
+        return (f"Max({self.size}+{self.depth_rate}*{depth},{self.size}+({coarse}-{self.size})"
+                f"*Min(1,Max(0,({rho}-{self.distance})/{grade})))")
+
+
+def _grade_towards_tread(model, entity_list: str, tread, size, tread_size, distance,
+                         patch: Patch | None = None, centre=None, outer_radius=None) -> None:
     """Element size ``tread_size`` at the tread (curves or surfaces, ``entity_list`` "EdgesList"
     or "FacesList" of gmsh's Distance field), graded to ``size`` over ``distance``; a uniform
-    ``size`` when ``tread_size`` is None or not smaller."""
-    if tread_size is not None and tread_size < size:
+    ``size`` when ``tread_size`` is None or not smaller. ``patch``: finer still at the bottom
+    (``Patch``), the smaller of the two sizes everywhere."""
+    if patch is not None:
+        tread_size = size if tread_size is None else tread_size
+        depth = f"({outer_radius}-Sqrt((x-({centre[0]}))^2+(y-({centre[1]}))^2))"
+        tread = f"({tread_size}+({size}-{tread_size})*Min(1,Max(0,{depth}/{distance})))"
+        field = model.mesh.field.add("MathEval")
+        model.mesh.field.setString(
+            field, "F", f"Min({tread},{patch.size_field(centre, outer_radius, tread_size)})")
+        model.mesh.field.setAsBackgroundMesh(field)
+        gmsh.option.setNumber("Mesh.CharacteristicLengthFromPoints", 0)
+        gmsh.option.setNumber("Mesh.CharacteristicLengthExtendFromBoundary", 0)
+        gmsh.option.setNumber("Mesh.CharacteristicLengthMin", patch.size)
+    elif tread_size is not None and tread_size < size:
         field = model.mesh.field.add("Distance")
         model.mesh.field.setNumbers(field, entity_list, tread)
         if entity_list == "EdgesList":
@@ -70,7 +111,8 @@ def _distribute(comm: MPI.Comm, add, gdim: int, centre, outer_radius: float,
                      outer_radius, hub_radius)
 
 
-def add_wheel_2d(model, centre, outer_radius, hub_radius, size, order, tread_size=None):
+def add_wheel_2d(model, centre, outer_radius, hub_radius, size, order, tread_size=None,
+                 patch: Patch | None = None):
     """Add the annulus with its physical groups to a gmsh model and mesh it.
 
     Args:
@@ -82,6 +124,7 @@ def add_wheel_2d(model, centre, outer_radius, hub_radius, size, order, tread_siz
         order: geometric order of the elements (1 or 2; 2 keeps the wheel round).
         tread_size: element size at the tread (m), graded to ``size`` over half the tyre's
             thickness; None or >= size gives a uniform mesh.
+        patch: a finer zone at the bottom (``Patch``), or None.
     """
     cx, cy = centre
     model.add("wheel")
@@ -104,7 +147,7 @@ def add_wheel_2d(model, centre, outer_radius, hub_radius, size, order, tread_siz
     model.setPhysicalName(1, TREAD, "tread")
     gmsh.option.setNumber("General.Terminal", 0)
     _grade_towards_tread(model, "EdgesList", tread_curves, size, tread_size,
-                         0.5 * (outer_radius - hub_radius))
+                         0.5 * (outer_radius - hub_radius), patch, centre, outer_radius)
     gmsh.option.setNumber("Mesh.Algorithm", 6)
     model.mesh.generate(2)
     model.mesh.setOrder(order)
@@ -156,8 +199,9 @@ def build_wheel_3d(comm: MPI.Comm, centre, outer_radius: float, hub_radius: floa
 
 
 def build_wheel_2d(comm: MPI.Comm, centre, outer_radius: float, hub_radius: float,
-                   size: float, order: int, tread_size: float | None = None) -> WheelMesh:
+                   size: float, order: int, tread_size: float | None = None,
+                   patch: Patch | None = None) -> WheelMesh:
     """Mesh the wheel on rank 0 and distribute it over ``comm``."""
     return _distribute(comm, lambda model: add_wheel_2d(
-        model, centre, outer_radius, hub_radius, size, order, tread_size), 2, centre,
+        model, centre, outer_radius, hub_radius, size, order, tread_size, patch), 2, centre,
         outer_radius, hub_radius)

@@ -165,6 +165,12 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
     from fenics_rolling.summary import summarise
 
     comm = MPI.COMM_WORLD if comm is None else comm
+    if scene.mesh.patch:
+        _say(comm, f"fenics-rolling: scene error: mesh.patch_size = {scene.mesh.patch_size!r}: "
+                   "only steady and stability take it (the transient wheel turns the fine "
+                   "zone out of the contact); set mesh.patch_size = 'none' and refine the whole "
+                   "tread with mesh.tread_size", sys.stderr)
+        return EXIT_BAD_INPUT
     if resume_from is None:
         try:
             folder = run_folder.prepare(out, force, comm)

@@ -110,6 +110,11 @@ class Wheel(Section):
 
 #: mesh.tread_size = "auto" is this fraction of mesh.size.
 TREAD_SIZE_FRACTION = 0.5
+#: mesh.patch_distance = "auto" is this many times the static contact's half-width estimate
+#: (the patch itself, its shift under rolling resistance and the surface's near field, ~a).
+PATCH_REACH = 3.0
+#: The rate at which the element size grows away from the patch zone (m per m).
+PATCH_GROWTH = 0.3
 
 
 @dataclass(frozen=True)
@@ -124,12 +129,21 @@ class Mesh(Section):
         tread_size: Element size at the tread (m), > 0 and <= size; the size grows from it to
             ``size`` over half the tyre's thickness (resolves the contact patch). "auto" (the
             default): ``TREAD_SIZE_FRACTION`` of ``size``.
+        patch_size: ``steady`` and ``stability`` only: element size (m), <= tread_size, near
+            the bottom of the wheel, where the contact patch of steady rolling stays (the
+            axle frame does not turn); "none" (the default): the tread is uniform. ``run``
+            refuses it (the transient wheel turns the fine zone out of the contact).
+        patch_distance: the fine zone's reach from the lowest tread point (m); beyond it the
+            size grows to tread_size at a rate 0.3. "auto": ``PATCH_REACH`` times the larger of
+            the Winkler and the Hertz half-widths of the static contact.
     """
 
     size: float = quantity("m", gt=0.0)
     degree: int = integer("-", choices=(1, 2))
     dim: int = integer("-", choices=(2, 3))
     tread_size: float = quantity("m", gt=0.0, auto=True)
+    patch_size: float | str = quantity("m", gt=0.0, none=True)
+    patch_distance: float | str = quantity("m", gt=0.0, auto=True)
 
     def __post_init__(self) -> None:
         # the sizes and their relation before degree and dim: the order errors are reported in
@@ -138,7 +152,16 @@ class Mesh(Section):
             object.__setattr__(self, "tread_size", TREAD_SIZE_FRACTION * self.size)
         if self.tread_size > self.size:
             fail("mesh.tread_size", self.tread_size, f"must be <= mesh.size ({num(self.size)})")
+        validate(self, "patch_size", "patch_distance")
+        if self.patch_size != "none" and self.patch_size > self.tread_size:
+            fail("mesh.patch_size", self.patch_size,
+                 f"must be 'none' or <= mesh.tread_size ({num(self.tread_size)})")
         validate(self, "degree", "dim")
+
+    @property
+    def patch(self) -> bool:
+        """Whether the mesh is refined at the contact patch (``patch_size``)."""
+        return self.patch_size != "none"
 
 
 @dataclass(frozen=True)
@@ -532,6 +555,7 @@ class Scene:
             fail("model.sides", self.model.sides,
                  "must be 'free' in 2D (mesh.dim = 2), which is plane strain already")
         self._resolve_friction()
+        self._resolve_patch()
         cx, cy = self.reference_centre
         if self.output.probes == "auto":
             object.__setattr__(self, "output", dataclasses.replace(
@@ -554,6 +578,38 @@ class Scene:
             object.__setattr__(self, "loads", dataclasses.replace(
                 loads, basis=native, **{key: getattr(loads, key) * factor
                                         for key in WIDTH_LOADS}))
+
+    def contact_half_width(self) -> float:
+        """The static contact's half-width (m), estimated as the larger of the Winkler bed's,
+        (3 W R / (2 k))^(1/3), and Hertz's for the wheel on a rigid flat,
+        (4 W R (1 - nu^2) / (pi E))^(1/2) (in series, the patch is at least either), with W
+        the axle load and the wheel's weight per width (the tyre's mass: an annulus)."""
+        w, ma, lo = self.wheel, self.material, self.loads
+        mass = (ma.density * math.pi * (w.outer_radius**2 - w.hub_radius**2)
+                * (w.width if self.mesh.dim == 3 else 1.0) + lo.axle_mass)
+        load = abs(lo.axle_load + lo.gravity * mass) / self.width
+        winkler = (1.5 * load * w.outer_radius / self.bedding.modulus) ** (1.0 / 3.0)
+        hertz = math.sqrt(4.0 * load * w.outer_radius * (1.0 - ma.poisson_ratio**2)
+                          / (math.pi * ma.young_modulus))
+        return max(winkler, hertz)
+
+    def _resolve_patch(self) -> None:
+        """mesh.patch_distance = "auto", and the fine zone's room: it and its grading must end
+        short of the hub (the gauges and the axle loads are there)."""
+        me, w = self.mesh, self.wheel
+        if not me.patch:
+            return
+        distance = me.patch_distance
+        if distance == "auto":
+            distance = PATCH_REACH * self.contact_half_width()
+            object.__setattr__(self, "mesh", dataclasses.replace(me, patch_distance=distance))
+        reach = distance + (me.tread_size - me.patch_size) / PATCH_GROWTH
+        room = w.outer_radius - w.hub_radius
+        if reach >= room:
+            fail("mesh.patch_distance", distance,
+                 f"with its grading to mesh.tread_size ({num(reach)} m in all) must end short "
+                 f"of the hub, wheel.outer_radius - wheel.hub_radius = {num(room)} m; give a "
+                 "smaller mesh.patch_distance or a mesh.patch_size nearer mesh.tread_size")
 
     def _resolve_friction(self) -> None:
         """friction.stick_stiffness = "auto" and solver.contact_quadrature = "auto", and the

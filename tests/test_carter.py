@@ -1,38 +1,31 @@
 """Carter's creep curve (1926): an elastic cylinder rolling on a rigid flat under a driving
-tangential force, the steady state of ``fenics_rolling.steady`` against the closed form.
-
-With nu near 0.5 the normal and the tangential problems decouple, and for a << R the
-tangential traction of a body on a rigid flat is Carter's: a stick zone of half-width c at the
-leading edge and slip behind it, with
-
-    F_T / (kappa F_N) = 1 - (1 - |xi| / xi_s)^2,   c / a = 1 - |xi| / xi_s,   xi_s = kappa a / R,
-
-a the Hertz half-width of one elastic body on a rigid flat (plane strain),
-a = sqrt(4 F_N R (1 - nu^2) / (pi E)), and xi the creepage measured from the free-rolling state
-at the same load: xi = omega / omega_0 - 1, omega_0 the angular velocity at F_T = 0 (an
-elastic cylinder rolls freely a little below v / h).
+tangential force, the steady state of ``fenics_rolling.steady`` against the closed form
+(``steady.carter``: F_T / (kappa F_N) = 1 - (1 - |xi| / xi_s)^2, c / a = 1 - |xi| / xi_s,
+xi_s = kappa a / R, a Hertz's half-width on a rigid flat, xi from free rolling).
 
 The scene: R 0.5 m (a thick annulus, hub 0.25 m: the tread is 11 a deep), E 2 MPa, nu 0.49,
 F_N = 2000 N/m (no gravity: the axle load is F_N), undamped, kappa 1, v 1 m/s, the bedding
 stiff (1e10 N/m^3: the patch sinks 5.5 micrometres into it, 0.5 % of the cylinder's
-indentation), 5 mm tread elements (a = 22 mm: 9 facets over the patch). One module-scoped
-curve (free rolling and xi / xi_s = 0.25, 0.5, 0.75) is shared by the tests.
+indentation). The mesh is refined at the patch alone (``mesh.patch_size``, which the axle
+frame allows: the patch stays at the bottom): 5 mm elements within 3 a = 66 mm of the lowest
+tread point (a = 22 mm: 9 facets over the patch), 1 cm on the rest of the tread, 8 cm in the
+bulk. One module-scoped curve (free rolling and xi / xi_s = 0.25, 0.5, 0.75) is shared by the
+tests. ``studies/patch_refinement.py`` compares refined and uniform treads down to 1.25 mm.
 """
 
 from __future__ import annotations
-
-import math
 
 import pytest
 from mpi4py import MPI
 
 from fenics_rolling.scene import load_scene
-from fenics_rolling.steady.solver import SteadySolver
+from fenics_rolling.steady.carter import carter, curve as carter_curve
 
 RADIUS, YOUNG, POISSON, LOAD, KAPPA, SPEED = 0.5, 2.0e6, 0.49, 2000.0, 1.0, 1.0
-TREAD = 0.005
+PATCH, TREAD = 0.005, 0.01
 CARTER = [f"wheel.outer_radius={RADIUS}", "wheel.hub_radius=0.25", "mesh.size=0.08",
-          f"mesh.tread_size={TREAD}", f"material.young_modulus={YOUNG}",
+          f"mesh.tread_size={TREAD}", f"mesh.patch_size={PATCH}",
+          f"material.young_modulus={YOUNG}",
           f"material.poisson_ratio={POISSON}", "material.retardation_time=0",
           "bedding.modulus=1e10", f"loads.axle_load={LOAD}", "loads.gravity=0",
           "loads.axle_force=0", f"friction.coefficient={KAPPA}", f"steady.speed={SPEED}",
@@ -41,43 +34,11 @@ CARTER = [f"wheel.outer_radius={RADIUS}", "wheel.hub_radius=0.25", "mesh.size=0.
 POINTS = (0.25, 0.5, 0.75)
 
 
-def hertz_half_width(load: float) -> float:
-    """a = sqrt(4 F R (1 - nu^2) / (pi E)): one elastic cylinder on a rigid flat."""
-    return math.sqrt(4.0 * load * RADIUS * (1.0 - POISSON**2) / (math.pi * YOUNG))
-
-
-def carter(r: float) -> float:
-    """F_T / (kappa F_N) at xi / xi_s = r (r <= 1)."""
-    return 1.0 - (1.0 - r) ** 2
-
-
 @pytest.fixture(scope="module")
 def curve():
     """(free-rolling summary, omega_0, a, xi_s, [(r, summary, contact rows)])."""
-    solver = SteadySolver(load_scene(None, CARTER), MPI.COMM_WORLD)
-    solver.static()
-    h = solver.summary()["centre_height"]
-
-    def state(omega):
-        solver.at(-omega, SPEED)
-        return solver.summary()
-
-    # free rolling: F_T(omega) is linear near it (the whole patch sticks), a secant
-    o0, o1 = SPEED / h, 0.999 * SPEED / h
-    f0, f1 = state(o0)["tangential_force"], state(o1)["tangential_force"]
-    for _ in range(6):
-        o0, f0, o1 = o1, f1, o1 - f1 * (o1 - o0) / (f1 - f0)
-        free = state(o1)
-        f1 = free["tangential_force"]
-        if abs(f1) < 1e-6 * LOAD:
-            break
-    omega_0 = o1
-    a = hertz_half_width(free["normal_force"])
-    xi_s = KAPPA * a / RADIUS
-    points = []
-    for r in POINTS:
-        points.append((r, state(omega_0 * (1.0 + r * xi_s)), solver.contact_rows()))
-    return free, omega_0, a, xi_s, points
+    c = carter_curve(load_scene(None, CARTER), POINTS, MPI.COMM_WORLD)
+    return c.free, c.omega_0, c.a, c.xi_s, c.points
 
 
 def test_free_rolling_is_a_hertz_contact(curve):

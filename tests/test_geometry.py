@@ -8,6 +8,8 @@ ranks (the measures are global sums).
 
 import math
 
+import numpy as np
+
 import pytest
 import ufl
 from mpi4py import MPI
@@ -44,3 +46,39 @@ def test_3d_tyre_measures_and_groups():
     r2 = (x[0] - 0.0) ** 2 + (x[1] - R) ** 2
     tread_area = _integral(1.0 * ds(geometry.TREAD))
     assert _integral(r2 * ds(geometry.TREAD)) / tread_area == pytest.approx(R**2, rel=1e-4)
+
+
+@pytest.mark.mpi
+def test_2d_patch_refinement_is_fine_at_the_bottom_alone():
+    """``geometry.Patch``: a 3 mm zone within 6 cm of the lowest tread point on the default
+    wheel (9 mm tread, 18 mm bulk). The order-2 mesh stays valid (every cell's area > 0, the
+    annulus' area to 1e-6: the boundary is round to O(h^3)); the tread facets within the zone
+    are at most 1.5 h_p long (gmsh meets a size field to about +-30 %), those on the upper half
+    between 0.6 and 1.5 times the tread size: the refinement is where the patch stays and
+    nowhere else."""
+    h_p, reach, tread = 0.003, 0.06, 0.009
+    wheel = geometry.build_wheel_2d(MPI.COMM_WORLD, (0.0, R), R, R_HUB, 0.018, 2, tread,
+                                    geometry.Patch(h_p, reach))
+    msh = wheel.msh
+    assert _integral(1.0 * ufl.dx(domain=msh)) == pytest.approx(math.pi * (R**2 - R_HUB**2),
+                                                                rel=1e-6)
+    Q = compat.vector_space(msh, 0, family="DG", dim=3)
+    q = ufl.TestFunction(Q)
+    x = ufl.SpatialCoordinate(msh)
+    ds = ufl.Measure("ds", domain=msh, subdomain_data=wheel.facet_tags)
+    areas = compat.assemble_vector_new(compat.create_form(q[0] * ufl.dx(domain=msh)))
+    owned = Q.dofmap.index_map.size_local
+    cell_area = areas.array_r.reshape(-1, 3)[:owned, 0]
+    assert cell_area.min() > 0.0
+    facets = compat.assemble_vector_new(compat.create_form(
+        ufl.inner(ufl.as_vector((1.0, x[0], x[1])), q) * ds(geometry.TREAD)))
+    sums = facets.array_r.reshape(-1, 3)[:owned]
+    sums = sums[sums[:, 0] > 0.0]
+    length, (xm, ym) = sums[:, 0], (sums[:, 1:] / sums[:, :1]).T
+    inside = np.hypot(xm, ym) < reach
+    top = ym > R
+    zone = np.concatenate(MPI.COMM_WORLD.allgather(length[inside]))
+    upper = np.concatenate(MPI.COMM_WORLD.allgather(length[top]))
+    assert len(zone) >= 2 * reach / (1.5 * h_p)
+    assert zone.max() < 1.5 * h_p
+    assert 0.6 * tread < upper.min() and upper.max() < 1.5 * tread

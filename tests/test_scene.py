@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import tomllib
 from pathlib import Path
 
@@ -374,3 +375,28 @@ def test_an_old_3d_scene_file_is_read_as_totals_with_a_note(tmp_path: Path) -> N
         assert load_scene(write(tmp_path, text), overrides, notes=notes).loads.axle_load \
             == pytest.approx(load, rel=1e-15)
         assert notes == []
+
+
+def test_the_patch_refinement_keys() -> None:
+    """mesh.patch_size: 'none' (the default) or a size <= mesh.tread_size; patch_distance
+    'auto' is 3 times the larger of the Winkler and Hertz half-widths (default wheel: the
+    Winkler one, (3 W R / (2 k))^(1/3) with W = 3000 N/m + the tyre's weight); the fine zone
+    and its grading must end short of the hub. One line each, naming the key."""
+    assert load_scene(None, []).mesh.patch_size == "none"
+    scene = load_scene(None, ["mesh.patch_size=0.003"])
+    weight = 3000.0 + 9.81 * 1100.0 * math.pi * (0.3**2 - 0.18**2)
+    winkler = (1.5 * weight * 0.3 / 1e8) ** (1.0 / 3.0)
+    assert scene.mesh.patch_distance == pytest.approx(3.0 * winkler, rel=1e-12)
+    assert load_scene(None, ["mesh.patch_size=0.003", "mesh.patch_distance=0.05"]
+                      ).mesh.patch_distance == 0.05
+    for overrides, message in (
+            (["mesh.patch_size=0.01"], "mesh.patch_size = 0.01: must be 'none' or <= "
+                                       "mesh.tread_size (0.009)"),
+            (["mesh.patch_size=0"], "mesh.patch_size = 0.0: must be > 0"),
+            (["mesh.patch_size=fine"], "mesh.patch_size = 'fine': must be 'none' or a number"),
+            (["mesh.patch_size=0.003", "mesh.patch_distance=0.11"],
+             "mesh.patch_distance = 0.11: with its grading to mesh.tread_size (0.13 m in all) "
+             "must end short of the hub")):
+        with pytest.raises(SceneError) as info:
+            load_scene(None, overrides)
+        assert str(info.value).startswith(message), str(info.value)

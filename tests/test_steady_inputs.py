@@ -277,3 +277,34 @@ def test_a_band_short_of_max_frequency_is_said_in_the_line():
     line = verdict_line({"verdict": "stable", "leading_eigenvalue": lead, "band": band})
     assert "the band 0 to 63.6 Hz covered" in line and "6 eigen-solves" in line
     assert "steady.max_frequency = 100 Hz NOT reached" in line
+
+
+def test_the_patch_refinement_is_for_steady_alone_and_says_when_the_contact_leaves_it(
+        tmp_path):
+    """``mesh.patch_size`` refines where the steady patch stays. ``run`` refuses it in one line
+    with exit status 2 (the transient wheel turns the fine zone away), before it writes
+    anything. ``steady`` takes it, and a contact reaching beyond ``mesh.patch_distance`` is
+    said on stderr and in steady.json (the default wheel's patch reaches ~3 cm; a 1 cm zone is
+    too short, the auto zone, 3 a, is not)."""
+    patch = ["mesh.patch_size=0.01", "steady.speed=1", "steady.slip_ratio=-0.005"]
+    done = subprocess.run([sys.executable, "-m", "fenics_rolling", "run", "--out",
+                           str(tmp_path / "run"), *(f"--set={o}" for o in COARSE + patch)],
+                          env=SUBPROCESS_ENV, cwd=ROOT, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 2
+    assert done.stderr.splitlines() == [
+        "fenics-rolling: scene error: mesh.patch_size = 0.01: only steady and stability take it"
+        " (the transient wheel turns the fine zone out of the contact); set mesh.patch_size = "
+        "'none' and refine the whole tread with mesh.tread_size"]
+    assert not (tmp_path / "run").exists()
+    code, _, err, folder = cli(tmp_path, "steady", COARSE + patch + ["mesh.patch_distance=0.01"])
+    assert code == 0, err
+    result = json.loads((folder / "steady.json").read_text())
+    assert 0.02 < result["contact_reach"] < 0.05, result["contact_reach"]
+    assert library_noise(err) == ["fenics-rolling: warning: " + result["warning"]]
+    assert "beyond the fine zone (mesh.patch_distance = 0.01 m)" in result["warning"]
+    code, _, err, folder = cli(tmp_path, "steady", COARSE + patch, name="auto")
+    assert code == 0, err
+    result = json.loads((folder / "steady.json").read_text())
+    assert "warning" not in result and library_noise(err) == []
+    assert result["contact_reach"] < result["scene"]["mesh"]["patch_distance"]

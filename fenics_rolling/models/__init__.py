@@ -17,6 +17,7 @@ from fenics_rolling.models.frames import CorotationalFrame, GlobalFrame
 from fenics_rolling.models.linear import LinearModel
 from fenics_rolling.models.nonlinear import NonlinearModel
 from fenics_rolling.problem import RollingProblem
+from fenics_rolling.scene import PATCH_GROWTH
 
 
 def build_wheel(scene, comm: MPI.Comm) -> geometry.WheelMesh:
@@ -27,8 +28,10 @@ def build_wheel(scene, comm: MPI.Comm) -> geometry.WheelMesh:
             return geometry.build_wheel_3d(comm, scene.reference_centre, w.outer_radius,
                                            w.hub_radius, w.width, me.size, me.degree,
                                            me.tread_size)
+        patch = (geometry.Patch(me.patch_size, me.patch_distance, PATCH_GROWTH) if me.patch
+                 else None)
         return geometry.build_wheel_2d(comm, scene.reference_centre, w.outer_radius,
-                                       w.hub_radius, me.size, me.degree, me.tread_size)
+                                       w.hub_radius, me.size, me.degree, me.tread_size, patch)
 
 
 def create_model(problem: RollingProblem):

@@ -64,6 +64,14 @@ def _stick_zone(rows: list[dict]) -> dict:
             "stick_at": "leading" if np.mean(xs) >= mid else "trailing"}
 
 
+def _contact_reach(rows) -> float:
+    """How far the contact reaches from the wheel's lowest point, along x (m): the farthest
+    facet in contact, by its mean position relative to the centre (0 without contact)."""
+    if not rows:
+        return 0.0
+    return max(abs(r["x"]) for r in rows)
+
+
 def _solve(scene, out, force, progress, comm, command):
     """Prepare the folder and solve the steady state: (folder, solver, summary, code)."""
     from fenics_rolling.steady.solver import NoSteadyState, SteadyDiverged, SteadySolver
@@ -101,6 +109,13 @@ def _solve(scene, out, force, progress, comm, command):
         return folder, solver, None, EXIT_DIVERGED
     rows = _contact_rows(solver)
     summary.update(comm.bcast(_stick_zone(rows) if comm.rank == 0 else None, root=0))
+    reach = comm.bcast(_contact_reach(rows) if comm.rank == 0 else None, root=0)
+    summary["contact_reach"] = reach
+    me = scene.mesh
+    if me.patch and reach > me.patch_distance:
+        summary["warning"] = (f"the contact reaches {reach:.4g} m from the lowest tread point, "
+                              f"beyond the fine zone (mesh.patch_distance = "
+                              f"{me.patch_distance:.4g} m): give a larger mesh.patch_distance")
     given = scene.loads.axle_force
     summary["scene_axle_force"] = given
     if abs(given + summary["tangential_force"]) > 1e-3 * solver.problem.force_scale:
@@ -128,6 +143,8 @@ def _solve(scene, out, force, progress, comm, command):
                    f"{summary['timings']['solve']:.1f} s); results in {folder}/")
         if "note" in summary:
             _say(comm, f"fenics-rolling: note: {summary['note']}")
+    if "warning" in summary:
+        _say(comm, f"fenics-rolling: warning: {summary['warning']}", sys.stderr)
     return folder, solver, meta, 0
 
 

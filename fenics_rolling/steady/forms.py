@@ -24,7 +24,8 @@ deformation). With w = (-Y_2, Y_1) and the derivative along the rotation D f = (
   2 kappa p_n / (pi nu) on s, a first-order transport along the tread ~1e4 times stiffer than
   the tyre, and Galerkin's stick zone oscillates from mesh to mesh. The friction's test
   function is shifted upstream, du + tau Omega D du with tau = ``UPWIND`` h_t / (2 |Omega| R)
-  (h_t = mesh.tread_size), an O(h) inconsistency: F_T at 1.5 % overspin on the default wheel
+  (h_t = mesh.tread_size, or mesh.patch_size where the mesh is refined at the patch), an O(h)
+  inconsistency: F_T at 1.5 % overspin on the default wheel
   spreads by 4.2 % and 1.5 % of F_N over UPWIND 0.5 ... 2 at h_t = 1 cm and 5 mm
   (``studies/upwind_convergence.py``). Its power on the particle velocity is a measure of its
   own (``upwind_power``). ``consistent=True`` upwinds the tread's whole boundary equation
@@ -52,6 +53,13 @@ from fenics_rolling.physics import contact, forms, kinematics, loads, materials
 
 #: Factor on the streamline upwinding along the tread (0: Galerkin).
 UPWIND = 1.0
+
+
+def tread_element(mesh) -> float:
+    """The tread's element size where the contact is (m): ``mesh.patch_size`` on a mesh refined
+    at the patch (exact while the contact stays inside its reach, which the steady summary
+    checks), else ``mesh.tread_size``."""
+    return mesh.patch_size if mesh.patch else mesh.tread_size
 
 
 def mixed_space(msh, degree: int) -> fem.FunctionSpace:
@@ -116,7 +124,7 @@ class SteadyForms:
         # element's transit time, tau = h / (2 |Omega| R)
         self.upwind = fem.Constant(msh, np.float64(UPWIND))
         # h_t and R as Constants: one compile serves every mesh and wheel of a law and degree
-        h = fem.Constant(msh, np.float64(problem.scene.mesh.tread_size))
+        h = fem.Constant(msh, np.float64(tread_element(problem.scene.mesh)))
         radius = fem.Constant(msh, np.float64(problem.scene.wheel.outer_radius))
         tau = self.upwind * h / (2.0 * (abs(Om) * radius + 1e-12))
         N = ufl.FacetNormal(msh)
