@@ -55,8 +55,9 @@ def test_free_rolling_is_a_hertz_contact(curve):
 
 def test_the_creep_curve_is_carters(curve):
     """F_T / (kappa F_N) at xi / xi_s = 0.25, 0.5, 0.75 within 0.025 of Carter's 0.4375, 0.75,
-    0.9375: measured +0.0003, +0.0004, -0.0074 on this mesh (8 cm bulk), -0.011, -0.019,
-    -0.018 with a 4 cm bulk and -0.006, -0.011, -0.018 with 2.5 mm tread elements on it. The
+    0.9375: measured +0.0037, +0.0053, -0.0000 on this mesh (5 mm at the patch), +0.0003,
+    +0.0004, -0.0074 on a uniform 5 mm tread, -0.011, -0.019, -0.018 with a 4 cm bulk, and
+    -0.007, -0.016, -0.019 on a uniform 1.25 mm tread (``studies/patch_refinement.py``). The
     friction's upwinding (``steady.forms.UPWIND``) is part of it, O(h): UPWIND 0.5 instead of
     1 gave -0.007, -0.013, -0.014 on 5 mm and -0.006, -0.010, -0.017 on 2.5 mm. So the
     model's own limit lies 1 to 2 % of kappa F_N below Carter's at xi/xi_s = 0.75 (with
@@ -81,9 +82,9 @@ def test_the_adhesion_zone_is_carters(curve):
     """The stick zone lies at the leading edge, its length 2c with c / a = 1 - xi / xi_s: 0.75,
     0.5, 0.25 within 0.06 (a quarter of a 5 mm facet over a = 22 mm is 0.057 a). c from the
     stick length at the quadrature points (|s| < 6.3 nu, where the regularised law reaches
-    0.9 kappa p_n: ``stick_fraction``): measured 0.767, 0.471, 0.214 here, 0.774, 0.526, 0.271
-    with a 4 cm bulk, 0.784, 0.533, 0.292 with 2.5 mm tread elements on it (the patch 4 %
-    longer than Hertz's). The span of the sticking facets' centres (``steady.json``'s
+    0.9 kappa p_n: ``stick_fraction``): measured 0.758, 0.531, 0.267 here, 0.767, 0.471,
+    0.214 on a uniform 5 mm tread, 0.774, 0.526, 0.271 with a 4 cm bulk, 0.770, 0.532, 0.306
+    on a uniform 1.25 mm tread (the patch 4 % longer than Hertz's). The span of the sticking facets' centres (``steady.json``'s
     stick_from, stick_to) is one facet shorter than the zone: half a facet (0.11 a) short in c,
     what the issue's 0.63 a and 0.13 a against 0.75 and 0.25 were.
 
