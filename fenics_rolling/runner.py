@@ -272,11 +272,14 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
                 files.write_json(meta, agree=False)
         stop.restore()
     if summary is not None:
-        _say(comm, profiling.format_profile(summary["profile"], summary["newton"]["steps"]))
+        _say(comm, profiling.format_profile(summary["profile"], summary["timings"]["timed_steps"]))
     if code == 0 and summary is not None:
         s = summary
         n = s["newton"]
-        _say(comm, f"fenics-rolling: completed {n['steps']} steps in {s['timings']['total']:.1f} s "
+        timed = s["timings"]["timed_steps"]
+        since = f" ({timed} since the resume)" if timed != n["steps"] else ""
+        _say(comm, f"fenics-rolling: completed {n['steps']} steps{since} in "
+                   f"{s['timings']['total']:.1f} s "
                    f"({1e3 * s['timings']['per_step']:.1f} ms/step, "
                    f"{n['mean_iterations_per_step']:.2f} Newton it/step, "
                    f"{n['retried_steps']} retried); final speed {s['final']['speed']:.4f} m/s, "

@@ -12,9 +12,12 @@ def summarise(sim) -> dict:
     and the memory are the largest rank's)."""
     st = sim.stats
     steps = max(st["steps"], 1)
+    # the timings are this process's: a resumed run's steps before its checkpoint were timed
+    # by the run it continues
+    timed = max(st["steps"] - (sim.resumes[-1]["step"] if sim.resumes else 0), 1)
     drive = [r for r in sim.rows if r["phase"] == "drive"]
     last = sim.rows[-1] if sim.rows else {}
-    profile = sim.profile.report(st["steps"])
+    profile = sim.profile.report(timed)
     seconds = {name: entry["seconds"] for name, entry in profile.items()}
     assembly = seconds["residual assembly"] + seconds["jacobian assembly"]
     solver = assembly + seconds["factorisation"] + seconds["solve"]
@@ -57,8 +60,9 @@ def summarise(sim) -> dict:
             "solve": seconds["solve"],
             "output": seconds["output"],
             "total": seconds["total"],
-            "per_step": solver / steps,
-            "wall_per_step": seconds["total"] / steps,
+            "timed_steps": timed,
+            "per_step": solver / timed,
+            "wall_per_step": seconds["total"] / timed,
         },
         "profile": profile,
         # peak resident memory of the largest rank (MB; Linux reports ru_maxrss in kB)

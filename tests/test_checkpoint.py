@@ -84,6 +84,10 @@ def test_resume_continues_a_completed_run_in_place_and_refuses_another_scene(tmp
                       skip=SOLVER_COUNTS)
     meta = run_folder.read_json(part / "run.json")
     assert meta["status"] == "completed" and len(meta["resumed"]) == 1
+    # the timings per step count the steps this process took, not those before the resume
+    steps, since = meta["newton"]["steps"], meta["resumed"][0]["step"]
+    assert 0 < since < steps and meta["timings"]["timed_steps"] == steps - since
+    assert meta["timings"]["wall_per_step"] == meta["timings"]["total"] / (steps - since)
     refused = _cli("run", "--resume", str(part), "--set", "material.young_modulus=1e7")
     assert refused.returncode == 2
     assert refused.stderr.strip().splitlines() == [
