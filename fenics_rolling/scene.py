@@ -449,6 +449,9 @@ class Steady(Section):
             Hz takes in the tread modes).
         continuation_steps: Steps of the continuation from the static solution
             (omega = v = 0) to the requested state (-), >= 1.
+        stabilisation_check: Whether ``stability`` adds the friction upwinding's sensitivity
+            to each mode's error bar (``steady.mode_errors.stabilisation_spread``: the steady
+            state and its matrices again at half the upwinding, one Newton solve more).
     """
 
     one_of = STEADY_MODES
@@ -460,6 +463,7 @@ class Steady(Section):
     modes: int = integer("-", ge=1)
     max_frequency: float = quantity("Hz", gt=0.0, le=1e5)
     continuation_steps: int = integer("-", ge=1)
+    stabilisation_check: bool = flag()
 
     def __post_init__(self) -> None:
         validate(self)

@@ -308,3 +308,44 @@ def test_the_patch_refinement_is_for_steady_alone_and_says_when_the_contact_leav
     result = json.loads((folder / "steady.json").read_text())
     assert "warning" not in result and library_noise(err) == []
     assert result["contact_reach"] < result["scene"]["mesh"]["patch_distance"]
+
+
+def test_the_error_bars_hold_the_upwindings_sensitivity():
+    """``steady.stabilisation_check`` (the default): each mode's bar adds how far its Re lambda
+    moves when the friction's upwinding halves (``stability.stabilisation_spread``). Against
+    an independent second solve at half the upwinding, each of the bounce and the pitch
+    matched by the nearest eigenvalue: the same spread to 1e-9 |lambda| (one eigen-solve's
+    error is 1e-12 to 1e-8 |lambda|, both solves come from the same states). The solver is left
+    as it was: its upwinding, and F_T to 1e-9 of F_N. On this coarse mesh (2 cm tread) at 1 %
+    slip the bounce's spread is 0.081 1/s of its -0.943 and the pitch's 0.005 of -2.54 (0.033
+    and 0.016 on the default 9 mm tread): both stay "decaying", by at least five spreads."""
+    from mpi4py import MPI
+
+    from fenics_rolling.steady import stability
+    from fenics_rolling.steady.solver import SteadySolver
+
+    scene = load_scene(None, COARSE + ["steady.slip_ratio=-0.01"])
+    solver = SteadySolver(scene, MPI.COMM_WORLD)
+    solver.solve(scene.steady)
+    before = solver.summary()
+    modal, shares, _ = stability.spectrum(solver, 4, max_frequency=30.0, stabilisation=True)
+    assert float(solver.forms.upwind.value) == 1.0
+    after = solver.summary()
+    assert abs(after["tangential_force"] - before["tangential_force"]) <= (
+        1e-9 * before["normal_force"])
+    # the neutral motions (shift, relabelling) find no match: their discrete pair changes kind
+    assert stability.verdict(modal, shares)["stabilisation_check"] in ("included", "partial")
+    solver.forms.upwind.value = 0.5
+    solver.newton()
+    half, _, _ = stability.spectrum(solver, 4, max_frequency=30.0)
+    swinging = sorted((e for e in modal if not e.neutral and e.value.imag > 1.0),
+                      key=lambda e: e.value.imag)[:2]
+    assert len(swinging) == 2
+    for e in swinging:
+        near = min(half, key=lambda f: abs(f.value - e.value))
+        spread = abs(near.value.real - e.value.real)
+        print(f"mode {e.value:.5g}: half the upwinding {near.value:.5g}, spread {spread:.4g},"
+              f" measured {e.stabilisation:.4g}, bar {e.tolerance:.3g}")
+        assert e.stabilisation == pytest.approx(spread, abs=1e-9 * abs(e.value))
+        assert e.tolerance >= e.stabilisation > 0.0
+        assert e.status == "decaying" and e.stabilisation < 0.2 * abs(e.value.real)

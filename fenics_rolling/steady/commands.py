@@ -19,6 +19,7 @@ input (a folder that is not empty without --force, a 3D scene), 3 no steady stat
 from __future__ import annotations
 
 import json
+import math
 import pathlib
 import sys
 import time
@@ -171,8 +172,9 @@ def stability(scene, out: str, *, force: bool = False, progress: bool = True,
                    f"slow end of the spectrum, the band up to {scene.steady.max_frequency:g} Hz "
                    "(SLEPc, shift-and-invert) ...")
     try:
-        modal, shares, rigid = stab.spectrum(solver, scene.steady.modes,
-                                             max_frequency=scene.steady.max_frequency)
+        modal, shares, rigid = stab.spectrum(
+            solver, scene.steady.modes, max_frequency=scene.steady.max_frequency,
+            stabilisation=scene.steady.stabilisation_check)
     except (RuntimeError, PETSc.Error) as err:      # too few converged, a failed factorisation
         message = f"stability: the eigen-solve failed: {str(err).splitlines()[0]}"
         _say(comm, f"fenics-rolling: {message}", sys.stderr)
@@ -209,7 +211,17 @@ def verdict_line(result: dict) -> str:
         reached = f"; {reached}, {band['modes_in_band']} modes up to it"
     else:
         reached = ""
-    return (f"{word}: leading eigenvalue {lead['real']:.4g} +- {lead['tolerance']:.2g} "
+    check = result.get("stabilisation_check", "off")
+    if check == "failed":
+        bar = (" (without the upwinding's share: Newton at half the upwinding did not "
+               "converge)")
+    elif check != "off" and math.isnan(lead["stabilisation"]):
+        bar = " (without the upwinding's share: no match at half the upwinding)"
+    elif check != "off":
+        bar = f" (upwinding {lead['stabilisation']:.2g} of it)"
+    else:
+        bar = ""
+    return (f"{word}: leading eigenvalue {lead['real']:.4g} +- {lead['tolerance']:.2g}{bar} "
             f"{lead['imag']:+.5g}i 1/s ({lead['frequency_hz']:.4g} Hz, damping ratio "
             f"{lead['damping_ratio']:.3g}, {lead['status']}{neutral}); "
             f"the band 0 to {band['max_frequency_hz']:.4g} Hz covered (every eigenvalue within "

@@ -3,7 +3,8 @@ its Re lambda, against which ``stability.verdict`` tells growth from decay.
 
 For an eigenpair (lambda, x) of P(lambda) = lambda^2 M + lambda C + K (``steady.eigen``) the
 modal coefficients m = x^H M x, c = x^H C x, k = x^H K x satisfy m lambda^2 + c lambda + k = 0
-(x^H P(lambda) x = 0). The bar is the larger of the errors 1 and 2, plus 3 for a neutral mode:
+(x^H P(lambda) x = 0). The bar is the larger of the errors 1 and 2, plus 3 for a neutral mode,
+plus 4 where it is asked for:
 
 1. **The eigen-solve.** A residual r = P(lambda) x moves lambda by |y^H r| / |y^H P'(lambda) x|
    to first order (y the left eigenvector, P' = 2 lambda M + C). With y = x, which is exact for
@@ -29,6 +30,12 @@ modal coefficients m = x^H M x, c = x^H C x, k = x^H K x satisfy m lambda^2 + c 
    with h (a real pair +-1.78 1/s on the default mesh, +-2.7i 1/s on a 2 cm tread). The bar
    adds |lambda - mu_0|, mu_0 the root of m mu^2 + c mu = 0 nearest lambda: the part of lambda
    that the defect k makes.
+4. **The stabilisation's sensitivity** (``stability.stabilisation_spread``, with
+   ``steady.stabilisation_check``, the default): the friction's upwinding is an O(h)
+   inconsistency (``steady.forms``); how far Re lambda moves when it halves is added to the
+   bar: the discretisation's own spread of Re lambda. On the default wheel at 1 % slip: 0.033
+   1/s for the bounce (Re -0.88), 0.016 for the pitch (-2.56), 6 to 73 for the friction's
+   heavily damped tread modes (Re -20 to -130: their damping is the stabilisation's).
 """
 
 from __future__ import annotations

@@ -41,6 +41,12 @@ NEUTRAL_SHARE = 0.99
 #: times as many as the last (``band_pairs``: the slowest pairs, the neutral motions and the
 #: bounce, are no sample of the count's growth).
 MAX_SOLVES, MAX_PAIRS, BAND_MARGIN, BAND_GROWTH = 6, 600, 1.25, 4.0
+#: ``stabilisation_spread``: a mode at half the upwinding is the same mode if its shape is at
+#: least this alike (the modal assurance criterion)
+MATCH = 0.8
+#: ... and reaches half the upwinding in these steps (3 to 4 Newton iterations each on the
+#: coarse default wheel at 1 % slip, where one step of 1/2 did not converge in 25)
+HALVING = (0.75, 0.5)
 
 
 @dataclass(frozen=True)
@@ -174,6 +180,9 @@ class Mode(EigenPair):
     """The real shift of the eigen-solve that found it (1/s)."""
     band: Band | None = None
     """What the eigen-solve that found it covers."""
+    stabilisation: float | None = None
+    """The upwinding's share of the error bar (1/s, ``stabilisation_spread``): None when not
+    asked for, nan when it could not be measured."""
 
     @property
     def neutral(self) -> bool:
@@ -191,7 +200,7 @@ class Mode(EigenPair):
 
 
 def spectrum(solver, modes: int, target: float | None = None,
-             max_frequency: float | None = None):
+             max_frequency: float | None = None, stabilisation: bool = False):
     """The modes about the steady state, most unstable first, each of a conjugate pair once
     (Im lambda >= 0), as ``Mode``s with their shares (``rigid_shares``) and error bars; their
     shares; and the rigid ones (|lambda| < ``RIGID_RATE``). Every converged mode is kept.
@@ -204,7 +213,8 @@ def spectrum(solver, modes: int, target: float | None = None,
     ``MAX_SOLVES`` solves and ``MAX_PAIRS`` pairs: the disc then holds every eigenvalue with
     |Im lambda| / 2 pi <= max_frequency and 0 <= Re lambda <= 2 sigma (those of a band, the
     growing and the marginal ones; PETSc's real scalars allow only a real shift). ``band``
-    says how far it reached."""
+    says how far it reached. ``stabilisation``: each bar adds the friction upwinding's
+    sensitivity (``stabilisation_spread``)."""
     K, C, M = matrices(solver)
     sigma = default_target(solver) if target is None else target
     want, solves = 2 * modes + 4, 0
@@ -222,16 +232,91 @@ def spectrum(solver, modes: int, target: float | None = None,
     modal = [e for e in pairs if abs(e.value) >= RIGID_RATE and e.value.imag >= 0.0]
     shares = rigid_shares(solver, modal)
     covered = Band(sigma, radius, reach / (2.0 * math.pi), max_frequency or 0.0, solves, want)
-    kept = []
-    for e, share in zip(modal, shares):
-        q = mode_errors.coefficients(K, C, M, e)
-        bar = mode_errors.error_bar(e.value, q, share >= NEUTRAL_SHARE)
-        kept.append(Mode(e.value, e.error, e.real, e.imag, share=share, tolerance=bar,
-                         target=sigma, band=covered))
+    bars = [mode_errors.error_bar(e.value, mode_errors.coefficients(K, C, M, e),
+                                  share >= NEUTRAL_SHARE) for e, share in zip(modal, shares)]
     for A in (K, C, M):
         A.destroy()
+    spreads = [None] * len(modal)
+    if stabilisation:
+        probe = [Mode(e.value, e.error, e.real, e.imag, target=sigma) for e in modal]
+        spreads = (stabilisation_spread(solver, probe, modes, max_frequency)
+                   or [math.nan] * len(modal))
+    kept = [Mode(e.value, e.error, e.real, e.imag, share=share,
+                 tolerance=bar + (spread if spread is not None and math.isfinite(spread)
+                                  else 0.0),
+                 target=sigma, band=covered, stabilisation=spread)
+            for e, share, bar, spread in zip(modal, shares, bars, spreads)]
     kept.sort(key=lambda e: -e.value.real)
     return kept, [e.share for e in kept], rigid
+
+
+def stabilisation_spread(solver, modes: list, count: int, max_frequency) -> list[float] | None:
+    """The friction upwinding's share of each mode's error (``mode_errors``, item 4; 1/s): the
+    steady state again at half the upwinding (``forms.UPWIND``; Newton from the current state
+    in the steps ``HALVING``),
+    its spectrum (``count`` modes, the same band and shift), each mode matched to the one whose
+    eigenvector is most alike (the modal assurance criterion in the mass norm, at least
+    ``MATCH``), and |Re(lambda_1/2 - lambda)|: how far Re lambda moves when the upwinding,
+    an O(h) term (``forms``), halves, the discretisation's own spread. (Not extrapolated to no
+    upwinding: Galerkin has no steady state in a stick zone, ``studies/upwind_convergence.py``;
+    and a first-order estimate from the eigenvectors alone was tried and was off by factors of
+    3 to 300.) nan for a mode without a match; None if that Newton does not
+    converge; zeros where the upwinding does nothing (no friction, or at rest). The solver's
+    state, loads and upwinding are put back."""
+    from fenics_rolling.steady.solver import SteadyDiverged
+
+    f = solver.forms
+    upwind = float(f.upwind.value)
+    if (upwind == 0.0 or float(f.omega.value) == 0.0 or solver.scene.friction.law == "none"
+            or not modes):
+        return [0.0] * len(modes)
+    saved = (f.x.x.array.copy(), solver.axle_force, solver.moment, solver.iterations)
+    try:
+        for factor in HALVING:      # in steps: a Newton from 1 to 1/2 at once can fail
+            f.upwind.value = factor * upwind
+            solver.newton()
+        half, _, _ = spectrum(solver, count, target=modes[0].target,
+                              max_frequency=max_frequency)
+    except SteadyDiverged:
+        return None
+    finally:
+        f.upwind.value = upwind
+        f.x.x.array[:], solver.axle_force, solver.moment, solver.iterations = saved
+        solver.update_fields()
+    alike = modal_assurance(solver, modes, half)
+    spreads = []
+    for k, e in enumerate(modes):
+        best = int(np.argmax(alike[k])) if half else -1
+        spreads.append(abs(half[best].value.real - e.value.real)
+                       if best >= 0 and alike[k, best] >= MATCH else math.nan)
+    return spreads
+
+
+def modal_assurance(solver, first, second) -> np.ndarray:
+    """|a^H M b|^2 / (a^H M a b^H M b) for every mode a of ``first`` and b of ``second``
+    (their displacement parts, M the problem's mass matrix): 1 for the same shape."""
+    p = solver.problem
+    M = p.mass_matrix
+    re, im = fem.Function(p.V), fem.Function(p.V)
+    work = M.createVecRight()
+
+    def local(e):
+        displacement_part(solver, e.real, re)
+        displacement_part(solver, e.imag, im)
+        x = compat.petsc_vector(re).array_r + 1j * compat.petsc_vector(im).array_r
+        M.mult(compat.petsc_vector(re), work)
+        mx = work.array_r.copy()
+        M.mult(compat.petsc_vector(im), work)
+        return x.copy(), mx + 1j * work.array_r
+    a = [local(e) for e in first]
+    b = [local(e) for e in second]
+    work.destroy()
+    cross = np.array([[np.vdot(x, mb) for _, mb in b] for x, _ in a], dtype=complex)
+    norms_a = np.array([np.vdot(x, mx).real for x, mx in a])
+    norms_b = np.array([np.vdot(x, mx).real for x, mx in b])
+    cross = solver.comm.allreduce(cross)
+    norms_a, norms_b = solver.comm.allreduce(norms_a), solver.comm.allreduce(norms_b)
+    return np.abs(cross) ** 2 / np.outer(norms_a, norms_b)
 
 
 def band_pairs(found: int, radius: float, wanted: float) -> int:
@@ -252,9 +337,26 @@ def describe(e, share: float | None = None) -> dict:
     return {"real": e.value.real, "imag": e.value.imag, "frequency_hz": e.frequency_hz,
             "damping_ratio": e.damping_ratio, "error": e.error, "rigid_share": share,
             "tolerance": tolerance, "status": getattr(e, "status", ""),
+            "stabilisation": _number(getattr(e, "stabilisation", None)),
             "in_band": int(inside),
             "band_max_frequency_hz": covered.reach_hz if covered else math.nan,
             "band_reached": int(covered.reached) if covered else 0}
+
+
+def _number(value) -> float:
+    return math.nan if value is None else float(value)
+
+
+def stabilisation_check(modal) -> str:
+    """"included" (every bar holds the upwinding's sensitivity), "partial" (not those of the
+    modes without a match at half the upwinding: typically the neutral motions, whose discrete
+    pair changes its kind, and modes at the disc's edge), "failed" (none: Newton at half the
+    upwinding did not converge) or "off"."""
+    values = [getattr(e, "stabilisation", None) for e in modal]
+    if not values or values[0] is None:
+        return "off"
+    missing = sum(math.isnan(v) for v in values)
+    return "included" if missing == 0 else "failed" if missing == len(values) else "partial"
 
 
 def band(modal) -> dict:
@@ -300,5 +402,6 @@ def verdict(modal, shares) -> dict:
         word = "marginal" if marginal else "stable"
         lead = max(elastic, key=lambda p: p[0].value.real) if elastic else None
     return {"verdict": word if modes else "marginal", "stable": word == "stable" and bool(elastic),
+            "stabilisation_check": stabilisation_check(modal),
             "leading_eigenvalue": describe(*lead) if lead else None,
             "neutral_modes": [describe(e, s) for e, s in neutral], "band": band(modal)}
