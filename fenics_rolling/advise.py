@@ -549,7 +549,7 @@ def _dimension(plan: Plan, runs: dict, candidates: list, nonlinear: dict,
 
 
 # -- the command -------------------------------------------------------------------------------
-class _Parser(study._Parser):
+class _Parser(study.Parser):
     def error(self, message: str):        # one line, exit 2, no usage dump
         raise AdviceError(message)
 

@@ -215,7 +215,9 @@ def run_all(cases: Mapping[str, Sequence[str]], root: str | os.PathLike, *, rank
 
 
 # -- the command line --------------------------------------------------------------------------
-class _Parser(argparse.ArgumentParser):
+class Parser(argparse.ArgumentParser):
+    """A study's command line: a bad option is one line and exit status 2 (``fail``)."""
+
     def error(self, message: str) -> NoReturn:       # one line, exit 2, no usage dump
         fail(self.prog, message)
 
@@ -235,7 +237,7 @@ def arguments(prog: str, description: str, *, out: str, ranks: int | None = 1,
     case. ``out``, ``ranks`` and ``timeout`` are the defaults of ``--out``, ``--ranks`` (None:
     2, or 1 with ``--smoke``) and ``--timeout`` (s per case; None: no limit).
     """
-    parser = _Parser(prog=prog, description=description)
+    parser = Parser(prog=prog, description=description)
     size = parser.add_mutually_exclusive_group()
     size.add_argument("--quick", action="store_true", help="a few minutes on 2 cores")
     size.add_argument("--smoke", action="store_true", help="a tiny run, for the tests")
@@ -252,6 +254,19 @@ def arguments(prog: str, description: str, *, out: str, ranks: int | None = 1,
                         metavar="SECTION.KEY=VALUE",
                         help="an override for every case, e.g. solver.snes_type=newtontr "
                              "(repeatable; the study's own keys win)")
+    return parser
+
+
+def serial_arguments(prog: str, description: str, *, out: str,
+                     quick: str) -> argparse.ArgumentParser:
+    """The parser of a study that solves in its own process (no cases, no ranks): ``--out``,
+    ``--force``, ``--quick`` (its help ``quick``) and ``--set`` (``args.overrides``)."""
+    parser = Parser(prog=prog, description=description)
+    parser.add_argument("--out", default=out, help=f"output folder (default {out})")
+    parser.add_argument("--force", action="store_true", help="write into a non-empty --out")
+    parser.add_argument("--quick", action="store_true", help=quick)
+    parser.add_argument("--set", action="append", default=[], dest="overrides",
+                        metavar="SECTION.KEY=VALUE", help="an override for every case")
     return parser
 
 

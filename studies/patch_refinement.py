@@ -21,7 +21,6 @@ Serial (one process). Exit 2 on bad input (one line on stderr).
 
 from __future__ import annotations
 
-import argparse
 import sys
 
 from mpi4py import MPI
@@ -98,19 +97,10 @@ def write_table(out, rows) -> None:
     print("\n".join(lines))
 
 
-class Parser(argparse.ArgumentParser):
-    def error(self, message):
-        study.fail(self.prog, message)
-
-
 def main(argv=None) -> int:
-    parser = Parser(prog=PROG, description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="results/patch_refinement")
-    parser.add_argument("--force", action="store_true", help="write into a non-empty --out")
-    parser.add_argument("--quick", action="store_true",
-                        help="four meshes, the reference 2.5 mm (about 3 minutes)")
-    parser.add_argument("--set", action="append", default=[], dest="overrides",
-                        metavar="SECTION.KEY=VALUE", help="an override for every mesh")
+    parser = study.serial_arguments(PROG, __doc__.splitlines()[0],
+                                    out="results/patch_refinement",
+                                    quick="four meshes, the reference 2.5 mm (about 3 minutes)")
     args = parser.parse_args(argv)
     try:
         load_scene(None, [*CARTER, *args.overrides])

@@ -24,7 +24,6 @@ Serial (one process). Exit 2 on bad input (one line on stderr).
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -172,15 +171,10 @@ def figures(rows, out):
     fig.savefig(out / "stability_speed.png", dpi=110)
 
 
-class Parser(argparse.ArgumentParser):
-    def error(self, message):
-        study.fail(self.prog, message)
-
-
-def make_parser(prog: str, description: str, out: str, quick: str, modes: int) -> Parser:
+def make_parser(prog: str, description: str, out: str, quick: str, modes: int) -> study.Parser:
     """The options of a serial steady-state study: --out, --force, --quick, --modes, --set
     (a bad one: one line, exit 2)."""
-    parser = Parser(prog=prog, description=description)
+    parser = study.Parser(prog=prog, description=description)
     parser.add_argument("--out", default=out)
     parser.add_argument("--force", action="store_true", help="write into a non-empty --out")
     parser.add_argument("--quick", action="store_true", help=quick)

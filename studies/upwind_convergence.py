@@ -22,7 +22,6 @@ Serial (one process). Exit 2 on bad input (one line on stderr).
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
@@ -138,21 +137,12 @@ def write_table(out, table) -> None:
     print("\n".join(lines))
 
 
-class Parser(argparse.ArgumentParser):
-    def error(self, message):
-        study.fail(self.prog, message)
-
-
 def main(argv=None) -> int:
-    parser = Parser(prog=PROG, description=__doc__.splitlines()[0])
-    parser.add_argument("--out", default="results/upwind_convergence")
-    parser.add_argument("--force", action="store_true", help="write into a non-empty --out")
-    parser.add_argument("--quick", action="store_true",
-                        help="two meshes, the partial-slip point (about 3 minutes)")
+    parser = study.serial_arguments(PROG, __doc__.splitlines()[0],
+                                    out="results/upwind_convergence",
+                                    quick="two meshes, the partial-slip point (about 3 minutes)")
     parser.add_argument("--modes", type=int, default=0,
                         help="modes per spectrum for the bounce and pitch (default 0: none)")
-    parser.add_argument("--set", action="append", default=[], dest="overrides",
-                        metavar="SECTION.KEY=VALUE", help="an override for every case")
     args = parser.parse_args(argv)
     if args.modes < 0 or 0 < args.modes < 4:
         parser.error(f"--modes {args.modes}: must be 0 or >= 4")
