@@ -162,19 +162,6 @@ def _plot(args: argparse.Namespace) -> int:
     return 0
 
 
-def _quiet_libraries() -> None:
-    """Only warnings from the libraries' loggers: FFCx installs a root handler
-    (``logging.basicConfig``) and setuptools, which builds each JIT-compiled form, turns the
-    root logger to INFO, so a cold cache printed every compiler command (128 lines for the
-    default scene). The handlers keep their WARNING threshold whatever the logger's level."""
-    import logging
-
-    import ffcx  # noqa: F401  (its root handler, to be quietened)
-
-    for handler in logging.getLogger().handlers:
-        handler.setLevel(logging.WARNING)
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["advise"]:           # its own command line; it runs scenes as processes
@@ -211,7 +198,9 @@ def main(argv: list[str] | None = None) -> int:
         _say(scene_to_toml(scene).rstrip())
         return 0
     if not args.verbose:
-        _quiet_libraries()
+        from fenics_rolling.study import quiet_libraries
+
+        quiet_libraries()
     import petsc4py
 
     petsc4py.init([sys.argv[0]] + petsc_args)

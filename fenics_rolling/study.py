@@ -215,11 +215,43 @@ def run_all(cases: Mapping[str, Sequence[str]], root: str | os.PathLike, *, rank
 
 
 # -- the command line --------------------------------------------------------------------------
+def quiet_libraries() -> None:
+    """Only warnings from the libraries' loggers: FFCx installs a root handler
+    (``logging.basicConfig``) and setuptools, which builds each JIT-compiled form, turns the
+    root logger to INFO, so a cold cache printed every compiler command (128 lines for the
+    default scene). The handlers keep their WARNING threshold whatever the logger's level."""
+    import logging
+
+    import ffcx  # noqa: F401  (its root handler, to be quietened)
+
+    for handler in logging.getLogger().handlers:
+        handler.setLevel(logging.WARNING)
+
+
 class Parser(argparse.ArgumentParser):
-    """A study's command line: a bad option is one line and exit status 2 (``fail``)."""
+    """A study's command line: a bad option is one line and exit status 2 (``fail``). With
+    ``quiet_jit`` (a study that compiles forms in its own process) the JIT's compiler lines
+    are quietened once parsed, unless ``--verbose``."""
+
+    quiet_jit = False
 
     def error(self, message: str) -> NoReturn:       # one line, exit 2, no usage dump
         fail(self.prog, message)
+
+    def parse_known_args(self, args=None, namespace=None):
+        parsed, rest = super().parse_known_args(args, namespace)
+        if self.quiet_jit and not getattr(parsed, "verbose", False):
+            quiet_libraries()
+        return parsed, rest
+
+
+def in_process(parser: Parser) -> Parser:
+    """``parser`` of a study that solves in its own process: ``--verbose`` shows the JIT's
+    compiler lines, which it otherwise quietens."""
+    parser.quiet_jit = True
+    parser.add_argument("--verbose", action="store_true",
+                        help="show the libraries' messages (the JIT compiler's lines)")
+    return parser
 
 
 def fail(prog: str, message: str) -> NoReturn:
@@ -267,7 +299,7 @@ def serial_arguments(prog: str, description: str, *, out: str,
     parser.add_argument("--quick", action="store_true", help=quick)
     parser.add_argument("--set", action="append", default=[], dest="overrides",
                         metavar="SECTION.KEY=VALUE", help="an override for every case")
-    return parser
+    return in_process(parser)
 
 
 def parse(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> argparse.Namespace:

@@ -83,7 +83,7 @@ FIT_SIGNALS = ("tangential_force", "v1", "omega", "slip_velocity")
 
 
 def arguments() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    p = study.in_process(study.Parser(prog=PROG, description=__doc__.splitlines()[0]))
     p.add_argument("--speed", type=float, default=1.0, help="axle speed v (m/s), 1")
     p.add_argument("--slip", type=float, default=0.005,
                    help="Omega = -v/h0 (1 + SLIP): 0.005 (F_T/F_N ~ 0.43 on the default wheel)")

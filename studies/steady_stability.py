@@ -172,8 +172,8 @@ def figures(rows, out):
 
 
 def make_parser(prog: str, description: str, out: str, quick: str, modes: int) -> study.Parser:
-    """The options of a serial steady-state study: --out, --force, --quick, --modes, --set
-    (a bad one: one line, exit 2)."""
+    """The options of a serial steady-state study: --out, --force, --quick, --modes, --set,
+    --verbose (a bad one: one line, exit 2)."""
     parser = study.Parser(prog=prog, description=description)
     parser.add_argument("--out", default=out)
     parser.add_argument("--force", action="store_true", help="write into a non-empty --out")
@@ -182,7 +182,7 @@ def make_parser(prog: str, description: str, out: str, quick: str, modes: int) -
                         help=f"modes per spectrum (default {modes})")
     parser.add_argument("--set", action="append", default=[], dest="overrides",
                         metavar="SECTION.KEY=VALUE", help="an override for every case")
-    return parser
+    return study.in_process(parser)
 
 
 def main(argv=None) -> int:
