@@ -32,6 +32,11 @@ class WheelMesh:
     hub_radius: float
 
 
+def _depth(centre, outer_radius) -> str:
+    """gmsh MathEval expression of the depth below the tread, R - |x - c| (m)."""
+    return f"({outer_radius}-Sqrt((x-({centre[0]}))^2+(y-({centre[1]}))^2))"
+
+
 @dataclasses.dataclass(frozen=True)
 class Patch:
     """A finer zone at the bottom of the reference mesh, where the contact patch of steady
@@ -53,7 +58,7 @@ class Patch:
     def size_field(self, centre, outer_radius, coarse) -> str:
         """gmsh MathEval expression of the element size in the patch zone (m)."""
         cx, cy = centre
-        depth = f"({outer_radius}-Sqrt((x-({cx}))^2+(y-({cy}))^2))"
+        depth = _depth(centre, outer_radius)
         rho = f"Sqrt((x-({cx}))^2+(y-({cy - outer_radius}))^2)"
         grade = max(self.grading(coarse), 1e-12)
         return (f"Max({self.size}+{self.depth_rate}*{depth},{self.size}+({coarse}-{self.size})"
@@ -68,7 +73,7 @@ def _grade_towards_tread(model, entity_list: str, tread, size, tread_size, dista
     (``Patch``), the smaller of the two sizes everywhere."""
     if patch is not None:
         tread_size = size if tread_size is None else tread_size
-        depth = f"({outer_radius}-Sqrt((x-({centre[0]}))^2+(y-({centre[1]}))^2))"
+        depth = _depth(centre, outer_radius)
         tread = f"({tread_size}+({size}-{tread_size})*Min(1,Max(0,{depth}/{distance})))"
         field = model.mesh.field.add("MathEval")
         model.mesh.field.setString(

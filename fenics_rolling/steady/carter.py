@@ -25,6 +25,7 @@ import time
 
 from mpi4py import MPI
 
+from fenics_rolling import compat
 from fenics_rolling.steady.solver import SteadySolver
 
 
@@ -68,8 +69,6 @@ class Curve:
 def curve(scene, points, comm: MPI.Comm = MPI.COMM_WORLD, progress: bool = False) -> Curve:
     """Carter's test on ``scene`` (an arctan law, ``steady.speed`` the speed v): free rolling,
     then xi / xi_s = each of ``points`` (increasing)."""
-    from fenics_rolling import compat
-
     start = time.perf_counter()
     speed = scene.steady.speed
     solver = SteadySolver(scene, comm, progress=progress)

@@ -238,8 +238,7 @@ def spectrum(solver, modes: int, target: float | None = None,
         A.destroy()
     spreads = [None] * len(modal)
     if stabilisation:
-        probe = [Mode(e.value, e.error, e.real, e.imag, target=sigma) for e in modal]
-        spreads = (stabilisation_spread(solver, probe, modes, max_frequency)
+        spreads = (stabilisation_spread(solver, modal, modes, sigma, max_frequency)
                    or [math.nan] * len(modal))
     kept = [Mode(e.value, e.error, e.real, e.imag, share=share,
                  tolerance=bar + (spread if spread is not None and math.isfinite(spread)
@@ -250,11 +249,12 @@ def spectrum(solver, modes: int, target: float | None = None,
     return kept, [e.share for e in kept], rigid
 
 
-def stabilisation_spread(solver, modes: list, count: int, max_frequency) -> list[float] | None:
+def stabilisation_spread(solver, modes: list, count: int, target: float,
+                         max_frequency) -> list[float] | None:
     """The friction upwinding's share of each mode's error (``mode_errors``, item 4; 1/s): the
     steady state again at half the upwinding (``forms.UPWIND``; Newton from the current state
     in the steps ``HALVING``),
-    its spectrum (``count`` modes, the same band and shift), each mode matched to the one whose
+    its spectrum (``count`` modes, the same band and shift ``target``), each mode matched to the one whose
     eigenvector is most alike (the modal assurance criterion in the mass norm, at least
     ``MATCH``), and |Re(lambda_1/2 - lambda)|: how far Re lambda moves when the upwinding,
     an O(h) term (``forms``), halves, the discretisation's own spread. (Not extrapolated to no
@@ -275,8 +275,7 @@ def stabilisation_spread(solver, modes: list, count: int, max_frequency) -> list
         for factor in HALVING:      # in steps: a Newton from 1 to 1/2 at once can fail
             f.upwind.value = factor * upwind
             solver.newton()
-        half, _, _ = spectrum(solver, count, target=modes[0].target,
-                              max_frequency=max_frequency)
+        half, _, _ = spectrum(solver, count, target=target, max_frequency=max_frequency)
     except SteadyDiverged:
         return None
     finally:
