@@ -84,6 +84,31 @@ def test_static_state_is_the_settled_wheel():
     assert np.abs(difference).max() < 5e-3 * np.abs(u_t).max()
 
 
+def test_a_reused_factor_and_the_load_steps_reach_the_same_state(driven, monkeypatch):
+    """Newton's chord steps (the factor kept while |R| halves, ``REUSE_CONTRACTION``) and the
+    static solve's full load at once converge to the state that a fresh Jacobian at every
+    iteration and the static solve in ``LOAD_STEPS`` give: the same equations, to the same
+    residual tolerance (1e-9 of the weight; the states then agree to ~1e-8 of the weight in
+    the forces and 1e-6 of v in the slip, and 1e-4 of F_N is far above that and far below the
+    physics' scales). The reused factor is what makes it cheaper: fewer factorisations."""
+    from fenics_rolling.steady import solver as steady_solver
+
+    solver, state = driven
+    scene = solver.scene
+    monkeypatch.setattr(steady_solver, "REUSE_CONTRACTION", 0.0)      # refactor every step
+    fresh = SteadySolver(scene, MPI.COMM_WORLD)
+    fresh._static(steady_solver.LOAD_STEPS)
+    monkeypatch.setattr(fresh, "static", lambda: None)                # keep the stepped one
+    other = fresh.solve(scene.steady)
+    assert fresh.chord_steps == 0 and solver.chord_steps > 0
+    assert solver.factorisations < fresh.factorisations
+    weight = solver.problem.force_scale
+    for key in ("tangential_force", "normal_force", "axle_force"):
+        assert abs(other[key] - state[key]) < 1e-4 * weight, key
+    assert abs(other["moment"] - state["moment"]) < 1e-4 * weight * scene.wheel.outer_radius
+    assert abs(other["slip_velocity"] - state["slip_velocity"]) < 1e-4 * SPEED
+
+
 def test_axle_loads_balance_friction(driven):
     """A steady state needs F_Z = -F_T (the mean acceleration is zero: int rho D(.) = 0, and
     the mesh's centroid is the centre), to Newton's tolerance; the moment is F_T times the

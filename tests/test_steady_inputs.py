@@ -244,8 +244,8 @@ def test_progress_lines_name_the_stage_the_iteration_and_the_residual(monkeypatc
         assert lines == []
         return
     static = [line for line in lines if "static, load factor" in line]
-    assert {line.split("load factor ")[1].split(":")[0] for line in static} == {"0.25", "0.5",
-                                                                                "1"}
+    # the full load at once (``static``'s first try) holds on this wheel
+    assert {line.split("load factor ")[1].split(":")[0] for line in static} == {"1"}
     assert any("continuation to omega = 1 rad/s, v = 0.3 m/s, 100% of the way" in line
                for line in lines)
     for line in lines:

@@ -75,7 +75,8 @@ def _contact_reach(rows) -> float:
 
 def _solve(scene, out, force, progress, comm, command):
     """Prepare the folder and solve the steady state: (folder, solver, summary, code)."""
-    from fenics_rolling.steady.solver import NoSteadyState, SteadyDiverged, SteadySolver
+    from fenics_rolling.steady.search import NoSteadyState
+    from fenics_rolling.steady.solver import SteadyDiverged, SteadySolver
 
     try:
         folder = run_folder.prepare(out, force, comm)

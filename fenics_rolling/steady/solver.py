@@ -9,7 +9,7 @@ node is zero (the axle stays at the frame's origin, and the hub's mean rotation 
 and M are their multipliers. So with the slip as input (v and Omega given) F_Z and M are
 outputs: F_Z = -F_T is the axle force a steady state needs, M the moment that drives it. With
 the moment or the slip ratio as input, Omega is found by a bracketed search on M(Omega) or on
-the ratio (``_secant``). A slip ratio always has a state, into full sliding; a moment above
+the ratio (``search``). A slip ratio always has a state, into full sliding; a moment above
 what the law's largest coefficient can transmit (``max_coefficient``) has none.
 
 The tolerance is ``TOLERANCE_FACTOR`` times a time step's: in the stick zone p_t follows
@@ -21,8 +21,11 @@ not exactly free, and another gauge node moved F_T by 1e-4 too.
 Newton on the bordered system [[J, B], [C^T, 0]] (B = dR/d(F_Z, M), C the two gauge rows): J is
 singular (at Omega = 0 the horizontal shift is free), so the gauge rows are added to it as a
 penalty, J + p C C^T (the augmented Lagrangian: it leaves the solution unchanged, since C^T dx
-is prescribed), which is factorised once per iteration (MUMPS) and solved for the residual and
-the two columns of B; a 2 x 2 Schur system gives the loads' updates.
+is prescribed), which is factorised (MUMPS) and solved for the residual and the two columns of
+B; a 2 x 2 Schur system gives the loads' updates. The factor is kept while it contracts the
+residual (chord steps, ``newton``): on the default scene a steady state took 15 factorisations
+and 24 chord steps in 4.0 s, against 36 factorisations in 6.5 s with a fresh Jacobian at every
+iteration and the static load in steps (``benchmarks/bench_steady_vs_transient.py``).
 """
 
 from __future__ import annotations
@@ -39,28 +42,25 @@ from petsc4py import PETSc
 
 from fenics_rolling import compat, geometry
 from fenics_rolling.physics.contact import rigid_winkler_half_width, stick_velocity
-from fenics_rolling.physics.friction import EXACT, VELOCITY_DEPENDENT
+from fenics_rolling.physics.friction import EXACT
 from fenics_rolling.scalar_set import ScalarSet
+from fenics_rolling.steady import search
 from fenics_rolling.steady.forms import SteadyForms
 
-#: Load factors of the static solve that starts every continuation (Omega = v = 0).
+#: Load factors of the static solve that starts every continuation (Omega = v = 0), where the
+#: full load from a rigid cylinder's sink fails (5 Newton iterations on the default wheel).
 LOAD_STEPS = (0.25, 0.5, 1.0)
-#: The search for Omega changes it by at most this fraction of |Omega| + v/R per step.
-MAX_RATE_STEP = 0.02
-#: |F_T/F_N| above this times kappa: the friction is saturated (the creep curve is flat).
-SATURATED = 0.995
 #: Newton's residual tolerance is this times solver.force_tolerance times the weight.
 TOLERANCE_FACTOR = 1e-3
+#: A chord step (the last factor reused) is kept when it cuts |R| at least this much (0: a
+#: fresh Jacobian at every iteration).
+REUSE_CONTRACTION = 0.25
 #: With progress on, a line at most this often (s of wall time) during the Newton iterations.
 PROGRESS_INTERVAL = 3.0
 
 
 class SteadyDiverged(RuntimeError):
     """Newton did not converge at a continuation point."""
-
-
-class NoSteadyState(RuntimeError):
-    """No state with the requested slip ratio or moment was found."""
 
 
 class SteadySolver:
@@ -106,6 +106,9 @@ class SteadySolver:
         self.axle_force = 0.0
         self.moment = 0.0
         self.iterations = 0
+        #: Jacobians factorised, and steps taken with a reused factor (``newton``)
+        self.factorisations = self.chord_steps = 0
+        self._columns = None     # (Y_f, Y_m, Schur complement) of the current factor
         self._patch = None
         #: (K, C, M) compiled forms of ``stability.matrices``, made on first use
         self.linearised_forms = None
@@ -168,12 +171,18 @@ class SteadySolver:
         return norm
 
     def newton(self, factor: float = 1.0) -> int:
-        """Newton on (u, Z, F_Z, M) at the current Omega, v; returns the iterations."""
+        """Newton on (u, Z, F_Z, M) at the current Omega, v; returns the iterations.
+
+        The factor of the Jacobian is kept between iterations and between calls (a chord step,
+        ~1/15 of a fresh one: assembly and factorisation are ~94 % of an iteration) while
+        it contracts |R| by at least ``REUSE_CONTRACTION``; a chord step that does worse, or
+        needs a backtrack, is taken again with a fresh Jacobian. The converged state is the
+        same: the test is on the true residual."""
         self._factor = factor
         x = compat.petsc_vector(self.forms.x)
         norm = self._assemble_residual()
         maxit = self.scene.solver.max_iterations
-        y, Y_f, Y_m, dx = (self.b.duplicate() for _ in range(4))
+        y, dx = self.b.duplicate(), self.b.duplicate()
         for it in range(maxit + 1):
             self._say_progress(it, norm)
             if norm <= self.tolerance:
@@ -181,36 +190,68 @@ class SteadySolver:
                 return it
             if it == maxit:
                 break
-            compat.assemble_matrix_into(self.A, self.jacobian_form)
-            for rank, glob, _ in self.gauge:
-                if rank == self.comm.rank:
-                    self.A.setValue(glob, glob, self.penalty, addv=PETSc.InsertMode.ADD_VALUES)
-            self.A.assemble()
-            compat.assemble_vector_into(self.B_moment, self._d_moment)
-            self.ksp.setOperators(self.A)
-            self.b.scale(-1.0)
-            self.ksp.solve(self.b, y)
-            self.ksp.solve(self.B_force, Y_f)
-            self.ksp.solve(self.B_moment, Y_m)
-            schur = np.column_stack([self._gauge_values(Y_f), self._gauge_values(Y_m)])
-            d_load = np.linalg.solve(schur, self._gauge_values(y) + self._gauge_values(x))
-            dx.array[:] = y.array - d_load[0] * Y_f.array - d_load[1] * Y_m.array
+            chord = self._columns is not None and REUSE_CONTRACTION > 0.0
+            if not chord:
+                self._factorise()
             x0, loads0 = x.copy(), (self.axle_force, self.moment)
-            step = 1.0
-            for _ in range(8):      # backtracking on |R|: the bedding's kink can overshoot
-                x.array[:] = x0.array + step * dx.array
-                x.ghostUpdate(PETSc.InsertMode.INSERT, PETSc.ScatterMode.FORWARD)
-                self.axle_force = loads0[0] + step * d_load[0]
-                self.moment = loads0[1] + step * d_load[1]
-                trial = self._assemble_residual()
-                if trial < (1.0 - 1e-4 * step) * norm or norm <= 10.0 * self.tolerance:
+            while True:
+                d_load = self._direction(x, y, dx)
+                step = 1.0
+                for _ in range(8):      # backtracking on |R|: the bedding's kink can overshoot
+                    x.array[:] = x0.array + step * dx.array
+                    x.ghostUpdate(PETSc.InsertMode.INSERT, PETSc.ScatterMode.FORWARD)
+                    self.axle_force = loads0[0] + step * d_load[0]
+                    self.moment = loads0[1] + step * d_load[1]
+                    trial = self._assemble_residual()
+                    if not chord and (trial < (1.0 - 1e-4 * step) * norm
+                                      or norm <= 10.0 * self.tolerance):
+                        break
+                    if chord:
+                        break
+                    step *= 0.5
+                if not chord or trial <= REUSE_CONTRACTION * norm or trial <= self.tolerance:
                     break
-                step *= 0.5
+                # the stale factor did not contract enough: back, and a fresh Jacobian
+                x.array[:] = x0.array
+                x.ghostUpdate(PETSc.InsertMode.INSERT, PETSc.ScatterMode.FORWARD)
+                self.axle_force, self.moment = loads0
+                self._assemble_residual()
+                self._factorise()
+                chord = False
+            self.chord_steps += chord
             norm = trial
         raise SteadyDiverged(f"steady: Newton did not converge in {maxit} iterations at "
                              f"Omega = {float(self.forms.omega.value):.6g} rad/s, "
                              f"v = {float(self.forms.speed.value):.6g} m/s (|R| = {norm:.3g}, "
                              f"tolerance {self.tolerance:.3g})")
+
+    def _factorise(self) -> None:
+        """The Jacobian at the current state, factorised; the responses to the two axle loads
+        (Y_f, Y_m) with it and their gauge values (the bordered system's Schur complement)."""
+        compat.assemble_matrix_into(self.A, self.jacobian_form)
+        for rank, glob, _ in self.gauge:
+            if rank == self.comm.rank:
+                self.A.setValue(glob, glob, self.penalty, addv=PETSc.InsertMode.ADD_VALUES)
+        self.A.assemble()
+        compat.assemble_vector_into(self.B_moment, self._d_moment)
+        self.ksp.setOperators(self.A)
+        Y_f, Y_m = self.B_force.duplicate(), self.B_moment.duplicate()
+        self.ksp.solve(self.B_force, Y_f)
+        self.ksp.solve(self.B_moment, Y_m)
+        schur = np.column_stack([self._gauge_values(Y_f), self._gauge_values(Y_m)])
+        self._columns = (Y_f, Y_m, schur)
+        self.factorisations += 1
+
+    def _direction(self, x, y, dx) -> np.ndarray:
+        """The Newton (or chord) step for the residual in b: dx and the axle loads' (dF_Z, dM),
+        which restore the gauge C^T (x + dx) = 0 exactly."""
+        Y_f, Y_m, schur = self._columns
+        self.b.scale(-1.0)
+        self.ksp.solve(self.b, y)
+        self.b.scale(-1.0)
+        d_load = np.linalg.solve(schur, self._gauge_values(y) + self._gauge_values(x))
+        dx.array[:] = y.array - d_load[0] * Y_f.array - d_load[1] * Y_m.array
+        return d_load
 
     def _say_progress(self, iteration: int, norm: float) -> None:
         now = time.perf_counter()
@@ -225,14 +266,20 @@ class SteadySolver:
     # -- continuation ----------------------------------------------------------------------------
     def static(self) -> None:
         """The wheel at rest on the bedding under its weight and F_G (Omega = v = 0), from a
-        rigid cylinder's sink, in ``LOAD_STEPS``."""
+        rigid cylinder's sink: at the full load, or in ``LOAD_STEPS`` where that fails."""
+        try:
+            self._static((1.0,))
+        except SteadyDiverged:
+            self._static(LOAD_STEPS)
+
+    def _static(self, factors) -> None:
         sc, p = self.scene, self.problem
         self.forms.omega.value, self.forms.speed.value = 0.0, 0.0
         self.axle_force = self.moment = 0.0
         u = self.forms.x.x.array
         u[:] = 0.0
         V0, dofs = self.forms.W.sub(0).sub(1).collapse()
-        for factor in LOAD_STEPS:
+        for factor in factors:
             self.stage = f"static, load factor {factor:g}"
             if self.forms.x.x.array.any():
                 self.newton(factor)
@@ -294,92 +341,16 @@ class SteadySolver:
         return self.find_moment(steady.value)
 
     def find_slip_ratio(self, ratio: float) -> dict:
-        """The state of the given slip ratio at the current v, Omega found from the current
-        state; returns ``summary()``. A prescribed slip always has a steady state, through
-        saturation into full sliding (F_T = kappa(s) F_N, the moment follows): no saturation
-        test here."""
-        return self._secant(lambda m: m["slip_ratio"], ratio, 1e-6 + 1e-4 * abs(ratio),
-                            saturates=False, name="slip ratio")
+        """The state of the given slip ratio at the current v (``search.for_slip_ratio``)."""
+        return search.for_slip_ratio(self, ratio)
 
     def find_moment(self, moment: float) -> dict:
-        """The state of the given axle moment at the current v, Omega found from the current
-        state; returns ``summary()``, or NoSteadyState where the friction saturates short of
-        it (``max_coefficient``)."""
-        scale = self.problem.weight * self.scene.wheel.outer_radius
-        return self._secant(lambda m: m["moment"], moment, 1e-6 * scale, name="moment")
+        """The state of the given axle moment at the current v (``search.for_moment``)."""
+        return search.for_moment(self, moment)
 
     def max_coefficient(self) -> float:
-        """The largest friction coefficient of the law: kappa, or max(kappa_k, kappa_s) for the
-        Stribeck laws (on the rising branch, kappa_s > kappa_k, a moment above kappa_k F_N h
-        but below kappa_s F_N h has a state); 0 without friction."""
-        f = self.scene.friction
-        if f.law == "none":
-            return 0.0
-        if f.law in VELOCITY_DEPENDENT:
-            return max(f.coefficient, f.static_coefficient)
-        return f.coefficient
-
-    def _secant(self, measure, target: float, tolerance: float, max_steps: int = 40,
-                saturates: bool = True, name: str = "target") -> dict:
-        """Omega such that ``measure(summary())`` = target, from the current state: steps of
-        at most ``MAX_RATE_STEP`` (|Omega| + v/R) (a secant, or doubling probes while the
-        measure is flat) until the target is bracketed, then false position with the
-        Illinois rule inside the bracket, which converges however steep or flat the curve."""
-        R = self.scene.wheel.outer_radius
-        v = float(self.forms.speed.value)
-        # standing (v = Omega = 0) the friction's own rate nu / R sets the scale of Omega
-        nu = self.scene.friction.regularisation_velocity
-        limit = MAX_RATE_STEP * (abs(float(self.forms.omega.value)) + abs(v) / R) + nu / R
-        m = self.summary()
-        om, f = float(self.forms.omega.value), measure(m) - target
-        prev = None                      # (Omega, f) of the last state
-        bracket = None                   # [(Omega, f), (Omega, f)] with f of both signs
-        probe = 1e-3 * limit
-        for step in range(max_steps):
-            self.search = (f"search for the {name} {target:.6g} (step {step + 1}, now "
-                           f"{f + target:.6g}): ")
-            if abs(f) <= tolerance:
-                self.search = ""
-                return m
-            if bracket is not None:
-                (a, fa), (b, fb) = bracket
-                new = b - fb * (b - a) / (fb - fa)
-            elif prev is None or f == prev[1]:
-                new = om + probe
-            else:
-                slope = (f - prev[1]) / (om - prev[0])
-                new = om - f / slope if slope != 0.0 else om + probe
-                if (new - om) * slope * f > 0.0:     # walking uphill: probe the other way
-                    new = om - math.copysign(abs(probe), f * slope)
-                new = om + max(-limit, min(limit, new - om))
-                probe = 2.0 * (new - om)
-            prev = (om, f)
-            om = new
-            self.at(om, v)
-            m = self.summary()
-            f = measure(m) - target
-            kappa = self.max_coefficient()
-            if saturates and bracket is None and abs(m["friction_ratio"]) > SATURATED * kappa \
-                    and f * prev[1] > 0.0 and abs(f) >= abs(prev[1]) * (1.0 - 1e-3):
-                raise NoSteadyState(
-                    f"steady: no steady state: the friction is saturated (F_T/F_N = "
-                    f"{m['friction_ratio']:.4f}, kappa = {kappa:g}) at {f + target:.6g}, short of"
-                    f" the target {target:.6g}: a moment above what friction can transmit, "
-                    f"about kappa F_N h = {kappa * m['normal_force'] * m['centre_height']:.6g}, "
-                    "has no steady state (the wheel spins up)")
-            if bracket is not None:
-                (a, fa), (b, fb) = bracket
-                if f * fb < 0.0:
-                    bracket = [(b, fb), (om, f)]
-                else:
-                    bracket = [(a, 0.5 * fa), (om, f)]     # Illinois: halve the stale end
-            elif f * prev[1] < 0.0:
-                bracket = [prev, (om, f)]
-        raise NoSteadyState(
-            f"steady: no steady state found for this target ({target:.6g}): after {max_steps} "
-            f"steps it is {f + target:.6g} at angular_velocity {-om:.6g} rad/s "
-            f"(friction ratio {m['friction_ratio']:.4g}; a moment above what friction can "
-            f"transmit, kappa F_N h, has no steady state)")
+        """The law's largest friction coefficient (``search.max_coefficient``)."""
+        return search.max_coefficient(self.scene.friction)
 
     # -- measures --------------------------------------------------------------------------------
     def contact_rows(self) -> np.ndarray | None:
