@@ -137,12 +137,15 @@ def test_spinning_wheel_pushed_sideways_obeys_the_vector_friction_law():
     magnitude kappa F_N (to 2 nu / (pi |s|) ~ 1e-4; bound 1e-3), opposite to the slip: the
     ratio F_lat / F_T of its components, averaged over the last 0.03 s, equals lateral_slip /
     slip of the rigid motion (to 3 %: the patch's points do not all slip in quite the centre's
-    direction, the wheel tilts a little; measured 1 %, step to step 3 %), and the centre accelerates sideways by (F_L + F_lat) / m (momentum
-    balance, 1 %; measured 0.02 %). kappa = 0.1 and a wide tyre keep the friction's tipping
+    direction, the wheel tilts a little; measured 1.5 %, step to step 3 %), and the centre
+    accelerates sideways by (F_L + F_lat) / m (momentum balance, 1 %; measured 0.03 %). kappa = 0.1 and a wide tyre keep the friction's tipping
     moment kappa F_N h well below the bedding's roll stiffness (a narrow tyre pushed harder
     capsizes, as it should)."""
     width = 0.2
-    sim = simulation(*COARSE_3D, *scaled_loads(width, moment=1450.0, axle_force=0.0),
+    # the coarsest tread (0.06 m): the sliding patch needs no resolution for these balances
+    # (ratio 1.5 %, acceleration 3e-4, |F|/(kappa F_N) 1.2e-4, as at 0.03 m; 12 s against 60)
+    sim = simulation(*COARSE_3D, "mesh.tread_size=0.06",
+                     *scaled_loads(width, moment=1450.0, axle_force=0.0),
                      "time.settle_time=0.15", "loads.ramp_time=0.02",
                      "friction.coefficient=0.1", f"loads.lateral_force={0.05 * sim_weight(width)}",
                      "time.drive_time=0.06")
@@ -187,8 +190,11 @@ def test_3d_mpirun_two_ranks_reproduces_serial(tmp_path):
     from conftest import OTHER_PARTITION, SOLVER_COUNTS, SUBPROCESS_ENV, assert_runs_agree
     from fenics_rolling import run_folder
 
-    scene = COARSE_3D + scaled_loads(0.1) + [
-        "time.settle_time=0.06", "loads.ramp_time=0.03", "time.drive_time=0.03",
+    # the coarsest tread (3858 dofs) and a settle cut at 4 x 0.03 s, before the wheel is at
+    # rest: the partitions are what is compared, and both runs do the same (18 s serially,
+    # against 45 s at tread 0.03 with the settle to rest)
+    scene = COARSE_3D + ["mesh.tread_size=0.06"] + scaled_loads(0.1) + [
+        "time.settle_time=0.03", "loads.ramp_time=0.015", "time.drive_time=0.03",
         "loads.lateral_force=20.0", "solver.force_tolerance=1e-9",
         "solver.snes_type=newtonls", "solver.linear_solver=gamg"]
     sets = [a for o in scene for a in ("--set", o)]
