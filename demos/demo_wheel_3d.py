@@ -26,7 +26,7 @@ from fenics_rolling.scene import load_scene
 
 comm = MPI.COMM_WORLD
 here = pathlib.Path(__file__).resolve().parent
-overrides = ["time.drive_time=0.02", "mesh.size=0.06", "mesh.tread_size=0.03",
+overrides = ["time.drive_time=0.02", "mesh.size=0.06", "mesh.tread_size=0.06",
              "time.settle_time=0.08", "output.every=5"] if os.environ.get("CI") else []
 scene = load_scene(here / "scenes" / "wheel_3d.toml", overrides)
 folder = run_folder.prepare(pathlib.Path("results") / "demo_wheel_3d", True, comm)
