@@ -399,6 +399,24 @@ class Simulation:
             self.consistent_acceleration()
             p.set_force_level()
 
+    def start_drive_from(self, u: np.ndarray, v: np.ndarray) -> None:
+        """Start the drive at the current time from the state (u, v) (dof arrays of the
+        problem's space), without a settle: a steady state's displacement and ground-frame
+        velocity (``steady.solver.SteadySolver.update_fields``, the same mesh), so that the
+        transient model starts on it and its departure can be measured against the steady
+        state's eigenvalues. The loads are the drive's from here (``loads.ramp_time`` 0 puts
+        them on at once); the acceleration follows from the equation of motion."""
+        p = self.problem
+        p.u_n.x.array[:] = u
+        p.v_n.x.array[:] = v
+        p.u.x.array[:] = u
+        p.integrator.settle_damping.value = 0.0
+        self.settle_end, self.phase, self.dt = self.t, "drive", self.scene.time.dt
+        p.set_force_level()
+        self.consistent_acceleration()
+        self._record(0.0, 0, 0)
+        self.validity.set_angle(p, self.rows[-1]["strain_energy"])
+
     def drive(self, t_end: float | None = None) -> None:
         """Drive phase up to ``t_end`` (default: the scene's end)."""
         self.phase = "drive"

@@ -11,6 +11,8 @@ Measured (the study, mesh 0.02/0.01, 1 s at 1 ms, rho_inf = 1): F_T to 4e-4, the
 resistance moment to 7 %, the slip to 25 % (11 % at tread 0.005: the two models' creep curves
 converge toward each other), the 16 Hz rate to 1.5 % of the eigenvalue. This test:
 the suite's coarser tread (0.02 m), 0.3 s at 2 ms; ~45 s with a cold JIT, ~20 s warm.
+The sliding wheel under a falling law: its slip mode, a real eigenvalue, against the
+transient started on the steady state (``test_the_slip_mode_grows_in_the_transient_...``).
 """
 
 import numpy as np
@@ -115,3 +117,68 @@ def test_sliding_pitch_mode_grows_in_the_transient():
         # the oscillation grows at the eigenvalue's rate: within 25 % of Re, 2 % of Im
         assert abs(near["im"] - pitch.imag) < 0.02 * pitch.imag
         assert abs(near["re"] - pitch.real) < 0.25 * pitch.real
+
+
+#: A stiff wheel sliding under a falling law whose slope barely changes over the slip's
+#: excursion (kappa(s) = 0.6 + 0.5 exp(-|s| / 1 m/s): over the 0.03 m/s that the slip moves
+#: in the window, the slope changes by 3 %): the slip mode is a real eigenvalue.
+SLIDING = ["mesh.tread_size=0.02", "output.probes=[]", "output.fields=false",
+           "wheel.outer_radius=0.25", "wheel.hub_radius=0.16", "material.young_modulus=6e7",
+           "friction.law=stribeck-arctan", "friction.coefficient=0.6",
+           "friction.static_coefficient=1.1", "friction.stribeck_velocity=1.0"]
+
+
+@pytest.mark.parametrize("dt", [1e-3, 5e-4])
+def test_the_slip_mode_grows_in_the_transient_at_its_eigenvalue(dt):
+    """Item 7's real mode against the transient model: the sliding wheel (slip ratio -5 %,
+    no facet sticking) has a growing real eigenvalue, the slip mode (translation and spin;
+    ``test_steady``: its rate is the creep slope's (dF_T/ds)(1/m + h^2/I)). The transient
+    model, started on the steady state itself (``Simulation.start_drive_from``: its
+    displacement and velocity, the loads M and F_Z = -F_T on at once, no settle), leaves it at
+    that rate: the slip s(t) = s_inf + A exp(lambda t) + small oscillations, the matrix
+    pencil's real term over 0.12 s. The steady state is solved without the friction's
+    upwinding (Galerkin: nothing sticks, and the upwinded tread forces, O(h) off the
+    transient's, start a 24 Hz oscillation of 8e-3 m/s in s, against 2e-3 without; the
+    eigenvalue moves by 1e-3). Measured 35.93 (dt 1 ms) and 35.82 (0.5 ms) against 36.58 1/s
+    (-1.8 %, -2.1 %); within 5 % (the transient's own discretisation of the sliding patch,
+    the slope's 3 % change over the excursion, the pencil's fit beside the oscillations)."""
+    from fenics_rolling.post.exponentials import matrix_pencil
+    from fenics_rolling.steady import stability
+
+    scene = load_scene(None, COARSE[:1] + SLIDING + ["steady.speed=1",
+                                                     "steady.slip_ratio=-0.05"])
+    solver = SteadySolver(scene, MPI.COMM_WORLD)
+    solver.solve(scene.steady)
+    solver.forms.upwind.value = 0.0
+    solver.newton()
+    state = solver.find_slip_ratio(-0.05)
+    assert state["stick_fraction"] == 0.0
+    modal, _, _ = stability.spectrum(solver, 4)
+    slip = max((e for e in modal if e.neutral), key=lambda e: e.value.real)
+    assert slip.value.imag == 0.0 and slip.value.real > 20.0
+    solver.update_fields()
+    sim = simulation(*SLIDING, f"loads.moment={state['moment']!r}",
+                     f"loads.axle_force={state['axle_force']!r}", "loads.ramp_time=0",
+                     "time.settle_time=1e-9", "time.drive_time=0.12", f"time.dt={dt}",
+                     "time.rho_inf=1.0", "output.every=100000")
+    sp = solver.problem
+    assert np.array_equal(sim.problem.V.tabulate_dof_coordinates(),
+                          sp.V.tabulate_dof_coordinates())
+    sim.start_drive_from(sp.u_n.x.array, sp.v_n.x.array)
+    first = sim.rows[0]
+    weight = sim.weight
+    # it starts on the state: the forces to 1e-4 of the weight
+    assert abs(first["tangential_force"] - state["tangential_force"]) < 1e-4 * weight
+    assert abs(first["normal_force"] - state["normal_force"]) < 1e-4 * weight
+    sim.drive()
+    s = np.array([r["slip_velocity"] for r in sim.rows])
+    assert len(s) == round(0.12 / dt) + 1          # uniform steps: the pencil's sampling
+    fit = matrix_pencil(s, dt, detrend="none")
+    # the growing real terms (an oscillation's |Im| is ~150 rad/s; 1 rad/s allows round-off)
+    real = [(share, r.real) for r, share in zip(fit.rates, fit.shares)
+            if abs(r.imag) < 1.0 and r.real > 5.0 and share > 0.05]
+    assert fit.residual < 0.01 and real          # measured 7e-4 and 9e-4 of the signal
+    rate = max(real)[1]
+    print(f"slip mode in the transient {rate:.4g} 1/s against the eigenvalue "
+          f"{slip.value.real:.4g}")
+    assert rate == pytest.approx(slip.value.real, rel=0.05)
