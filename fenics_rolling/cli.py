@@ -1,4 +1,4 @@
-"""Command line: ``fenics-rolling run|check|compare|plot|steady|stability``.
+"""Command line: ``fenics-rolling run|check|keys|compare|plot|steady|stability|advise``.
 
     fenics-rolling run [SCENE.toml] [--out DIR] [--set section.key=value ...] [--force]
                        [PETSc options, e.g. -rolling_snes_monitor]
@@ -6,6 +6,7 @@
     fenics-rolling steady [SCENE.toml] [--out DIR] [--set steady.moment=...] [--force]
     fenics-rolling stability [SCENE.toml] [--out DIR] [--set steady.modes=...] [--force]
     fenics-rolling check SCENE.toml [--set ...]
+    fenics-rolling keys [--out FILE]
     fenics-rolling advise [SCENE.toml] --target QUANTITY=TOLERANCE [...] [--out DIR]
     fenics-rolling compare DIR [DIR ...] --out FOLDER [--force]
     fenics-rolling plot DIR [--exaggeration F] [--no-pictures]
@@ -74,6 +75,10 @@ def _parser() -> argparse.ArgumentParser:
     check = sub.add_parser("check", help="validate a scene and print it resolved")
     check.add_argument("scene", nargs="?", help="scene TOML file")
     check.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
+    keys = sub.add_parser("keys", help="the scene keys' reference (docs/keys.md), generated "
+                                       "from their declarations")
+    keys.add_argument("--out", default=None, metavar="FILE",
+                      help="write it to FILE (default: print it)")
     compare = sub.add_parser("compare", help="compare finished runs with the first (reference)")
     compare.add_argument("dirs", nargs="+", metavar="DIR",
                          help="run folders; the first is the reference")
@@ -162,6 +167,26 @@ def _plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _keys(args: argparse.Namespace, petsc_args: list[str]) -> int:
+    """``fenics-rolling keys``: the keys' reference, printed or written to --out."""
+    from fenics_rolling.keys import markdown
+
+    if petsc_args:
+        raise BadInput(f"keys takes no PETSc options: {' '.join(petsc_args)}")
+    text = markdown()
+    if args.out is None:
+        _say(text.rstrip())
+        return 0
+    if _rank() == 0:
+        try:
+            with open(args.out, "w", encoding="utf-8") as f:
+                f.write(text)
+        except OSError as err:
+            raise BadInput(f"keys --out {args.out}: cannot write it ({err.strerror})") from None
+        _say(f"fenics-rolling: the keys' reference in {args.out}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv[:1] == ["advise"]:           # its own command line; it runs scenes as processes
@@ -175,6 +200,8 @@ def main(argv: list[str] | None = None) -> int:
             return _compare(args, petsc_args)
         if args.command == "plot":
             return _plot(args)
+        if args.command == "keys":
+            return _keys(args, petsc_args)
         from fenics_rolling.scene import SceneError, load_scene
 
         resume = getattr(args, "resume", None)

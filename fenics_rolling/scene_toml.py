@@ -79,6 +79,20 @@ def _to_float(name: str, value: object) -> float:
     return result
 
 
+def _range_text(gt: Bound, ge: Bound, lt: Bound, le: Bound) -> str | None:
+    """The range the bounds allow, e.g. ``> 0`` or ``in (-1, 0.5)``; None without bounds."""
+    low = gt if gt is not None else ge
+    high = lt if lt is not None else le
+    if low is not None and high is not None:
+        left = "(" if gt is not None else "["
+        right = ")" if lt is not None else "]"
+        return f"in {left}{num(low)}, {num(high)}{right}"
+    for sign, bound in ((">", gt), (">=", ge), ("<", lt), ("<=", le)):
+        if bound is not None:
+            return f"{sign} {num(bound)}"
+    return None
+
+
 def _check_range(name: str, value: float, gt: Bound, ge: Bound, lt: Bound, le: Bound) -> None:
     """Raise `SceneError` unless ``value`` satisfies all the given bounds, e.g. with ``must be
     > 0`` or ``must be in (-1, 0.5)``."""
@@ -89,15 +103,7 @@ def _check_range(name: str, value: float, gt: Bound, ge: Bound, lt: Bound, le: B
         and (le is None or value <= le)
     ):
         return
-    low = gt if gt is not None else ge
-    high = lt if lt is not None else le
-    if low is not None and high is not None:
-        left = "(" if gt is not None else "["
-        right = ")" if lt is not None else "]"
-        fail(name, value, f"must be in {left}{num(low)}, {num(high)}{right}")
-    sign, bound = next((s, b) for s, b in ((">", gt), (">=", ge), ("<", lt), ("<=", le))
-                       if b is not None)
-    fail(name, value, f"must be {sign} {num(bound)}")
+    fail(name, value, f"must be {_range_text(gt, ge, lt, le)}")
 
 
 def _choices_text(choices: Sequence[object]) -> str:
@@ -120,9 +126,11 @@ def _is_list(value: object) -> bool:
 Check = Callable[[str, Any], Any]
 
 
-def _declare(unit: str, check: Check) -> Any:
-    """A required dataclass field with its SI unit (``"-"``: dimensionless) and its check."""
-    return field(metadata={"unit": unit, "check": check})
+def _declare(unit: str, check: Check, allowed: str) -> Any:
+    """A required dataclass field with its SI unit (``"-"``: dimensionless), its check and
+    the values it allows in words (``allowed``: the keys' reference, ``fenics_rolling.keys``;
+    a section's checks across its keys come on top)."""
+    return field(metadata={"unit": unit, "check": check, "allowed": allowed})
 
 
 def quantity(unit: str, *, gt: Bound = None, ge: Bound = None, lt: Bound = None,
@@ -142,7 +150,9 @@ def quantity(unit: str, *, gt: Bound = None, ge: Bound = None, lt: Bound = None,
         _check_range(name, result, gt, ge, lt, le)
         return result
 
-    return _declare(unit, check)
+    bounds = _range_text(gt, ge, lt, le)
+    allowed = "a number" + (f" {bounds}" if bounds else "")
+    return _declare(unit, check, allowed + (f', or "{word}"' if word else ""))
 
 
 def integer(unit: str, *, ge: int | None = None, choices: Sequence[int] | None = None) -> Any:
@@ -156,7 +166,10 @@ def integer(unit: str, *, ge: int | None = None, choices: Sequence[int] | None =
         _check_range(name, value, None, ge, None, None)
         return value
 
-    return _declare(unit, check)
+    allowed = ("one of " + ", ".join(map(str, choices)) if choices is not None
+               else f"an integer {_range_text(None, ge, None, None)}" if ge is not None
+               else "an integer")
+    return _declare(unit, check, allowed)
 
 
 def choice(choices: Sequence[str], unit: str = "-") -> Any:
@@ -167,7 +180,7 @@ def choice(choices: Sequence[str], unit: str = "-") -> Any:
             fail(name, value, _choices_text(choices))
         return value
 
-    return _declare(unit, check)
+    return _declare(unit, check, "one of " + ", ".join(f'"{c}"' for c in choices))
 
 
 def flag(unit: str = "-") -> Any:
@@ -178,7 +191,7 @@ def flag(unit: str = "-") -> Any:
             fail(name, value, "must be true or false")
         return value
 
-    return _declare(unit, check)
+    return _declare(unit, check, "true or false")
 
 
 def points(unit: str) -> Any:
@@ -198,7 +211,7 @@ def points(unit: str) -> Any:
             converted.append((_to_float(f"{item}[0]", pair[0]), _to_float(f"{item}[1]", pair[1])))
         return tuple(converted)
 
-    return _declare(unit, check)
+    return _declare(unit, check, 'a list of [x, y] pairs, or "auto"')
 
 
 def validate(section: Any, *keys: str) -> None:
