@@ -276,3 +276,12 @@ def close_or_keep_xdmf(xdmf) -> bool:
         _UNCLOSED.append(xdmf)
         ctypes.pythonapi.Py_IncRef(ctypes.py_object(xdmf))    # not even at interpreter exit
         return False
+
+
+def jit_cache_dir():
+    """The folder of dolfinx's JIT cache (``$XDG_CACHE_HOME/fenics``): dolfinx 0.5 names its
+    options ``get_parameters``, 0.9 ``get_options``."""
+    import dolfinx.jit
+
+    get = getattr(dolfinx.jit, "get_options", None) or dolfinx.jit.get_parameters
+    return get()["cache_dir"]

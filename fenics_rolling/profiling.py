@@ -27,6 +27,7 @@ total.
 from __future__ import annotations
 
 import time
+from pathlib import Path
 
 from mpi4py import MPI
 
@@ -136,3 +137,33 @@ def format_profile(profile: dict, steps: int) -> str:
         lines.append(f"  {name:22s} {entry['seconds']:8.2f} {entry['ms_per_step']:9.2f} "
                      f"{100 * entry['share']:5.1f}% {calls:>8s}")
     return "\n".join(lines)
+
+
+class CompileCount:
+    """How many compiled modules a set-up added to the JIT cache (its ``*.so`` files, counted
+    on rank 0, which compiles for all under MPI), and how long the set-up took: the one line
+    a first run prints instead of the compiler's commands."""
+
+    def __init__(self, comm):
+        self.comm = comm
+        self.start = time.perf_counter()
+        self.before = self._count()
+
+    def _count(self) -> int:
+        if self.comm.rank != 0:
+            return 0
+        from fenics_rolling import compat
+
+        try:
+            return sum(1 for _ in Path(compat.jit_cache_dir()).glob("*.so"))
+        except OSError:
+            return 0
+
+    def line(self, what: str = "set up") -> str:
+        """E.g. "set up in 7.2 s (22 modules compiled by the JIT: a first run of this scene
+        on this machine)" or "set up in 0.3 s (the forms from the JIT cache)"."""
+        new = self._count() - self.before
+        took = time.perf_counter() - self.start
+        return (f"{what} in {took:.1f} s ({new} module{'s' * (new != 1)} compiled by the JIT: "
+                "a first run of this scene on this machine)" if new > 0
+                else f"{what} in {took:.1f} s (the forms from the JIT cache)")

@@ -198,6 +198,7 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
         if progress:
             _say(comm, "fenics-rolling: meshing and compiling the forms (once per scene; with "
                        "an empty JIT cache this takes 10 to 30 s)")
+        compiled = profiling.CompileCount(comm)
         problem = models.create_problem(scene, comm)
         state = None if resume_from is None else resume_from[0]
         dropped = ""
@@ -230,6 +231,9 @@ def run(scene, out: str, *, force: bool = False, progress: bool = True,
                        f"(step {sim.stats['steps']}, {sim.phase})")
         meta["dofs"] = problem.num_dofs
         files.write_json(meta)
+        line = compiled.line()
+        if progress:
+            _say(comm, f"fenics-rolling: {line}")
         _say(comm, f"fenics-rolling: {scene_source} -> {folder}/ on {comm.size} process(es), "
                    f"{problem.num_dofs} dofs, SNES {solver.type}")
         sim.run()

@@ -28,7 +28,7 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from fenics_rolling import compat, run_folder
+from fenics_rolling import compat, profiling, run_folder
 from fenics_rolling.runner import EXIT_BAD_INPUT, EXIT_DIVERGED, versions
 from fenics_rolling.physics.friction import EXACT
 from fenics_rolling.scene import scene_to_dict
@@ -94,8 +94,15 @@ def _solve(scene, out, force, progress, comm, command):
                    " 'stribeck-arctan'", sys.stderr)
         return folder, None, None, EXIT_BAD_INPUT
     started = time.perf_counter()
+    if progress:
+        _say(comm, "fenics-rolling: meshing and compiling the forms (once per scene; with an "
+                   "empty JIT cache this takes 10 to 40 s)")
+    compiled = profiling.CompileCount(comm)
     solver = SteadySolver(scene, comm, progress=progress)
     setup = time.perf_counter() - started
+    line = compiled.line()
+    if progress:
+        _say(comm, f"fenics-rolling: {line}")
     meta = {"command": command, "scene": scene_to_dict(scene), "versions": versions(),
             "processes": comm.size, "dofs": compat.global_dofs(solver.forms.W),
             "mode": scene.steady.mode}
