@@ -28,14 +28,15 @@ DEMO_OUT ?= results/demo
 TEST_JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 PYTEST_SERIAL := OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n $(TEST_JOBS) --dist loadfile
 
-.PHONY: setup demo test test-serial test-quick benchmark study clean
+.PHONY: setup demo test test-serial test-quick benchmark study docs clean
 
 setup: $(VENV)/.installed
 
-# Debian packages: install only the missing ones.
+# Debian packages: install only the missing ones (PACKAGES: another list, as docs does).
 .PHONY: apt
+PACKAGES = $(APT_PACKAGES)
 apt:
-	@missing=$$(for p in $(APT_PACKAGES); do \
+	@missing=$$(for p in $(PACKAGES); do \
 		dpkg-query -W -f='$${Status}\n' $$p 2>/dev/null | grep -q '^install ok installed' || echo $$p; \
 	done); \
 	if [ -n "$$missing" ]; then \
@@ -70,6 +71,15 @@ QUICK_LEAVES_OUT := test_demos test_steady_crosscheck test_wheel_3d test_hard_ki
 	test_work_precision test_stability_map
 test-quick: setup
 	$(PYTEST_SERIAL) -m "not slow" $(foreach f,$(QUICK_LEAVES_OUT),--ignore=tests/$(f).py) tests
+
+# The docs (docs/*.md and the demos rendered) as HTML with Debian's Sphinx and MyST, into
+# docs/_build/html; a warning (a broken link among the pages) fails it.
+DOC_PACKAGES := python3-sphinx python3-myst-parser
+docs: setup
+	@$(MAKE) --no-print-directory apt PACKAGES="$(DOC_PACKAGES)"
+	/usr/bin/python3 docs/render_demos.py
+	/usr/bin/python3 -m sphinx -W --keep-going -n -q -b html docs docs/_build/html
+	@echo "the docs are in docs/_build/html/index.html"
 
 benchmark: setup
 	$(PY) benchmarks/bench_targets.py

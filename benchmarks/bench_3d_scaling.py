@@ -17,7 +17,7 @@ per step (the solver, the residuals and the rigid-body integrals; no output), th
 the set-up (mesh, JIT, first factorisation) and the largest rank's peak memory. From the two
 sizes it fits t ~ N^p per solver and projects a 1M-dof wheel's time per step and memory.
 
-Writes ``benchmarks/output/scaling_3d.json``, ``scaling_3d.md`` (the README's table) and
+Writes ``benchmarks/output/scaling_3d.json``, ``scaling_3d.md`` (docs/3d.md's table) and
 ``scaling_3d.png`` (other ``--meshes``: ``scaling_3d_<meshes>.*``). Usage::
 
     .venv/bin/python benchmarks/bench_3d_scaling.py [--steps 6] [--quick] [--meshes coarse 32k]

@@ -58,7 +58,7 @@ def histories(text: str) -> list[list[float]]:
 
 def contraction(solves: list[list[float]]) -> dict:
     """Median ratio r_{k+1}/r_k at the first, second and third iteration of the solves (the
-    settle phase leaves the settle damping out of the linear kinds' tangent, see README)."""
+    settle phase leaves the settle damping out of the linear kinds' tangent, see docs/performance.md)."""
     out = {}
     for k in range(3):
         ratios = [s[k + 1] / s[k] for s in solves if len(s) > k + 1 and s[k] > 0]

@@ -13,7 +13,7 @@ Measures, on 2 MPI ranks (``--ranks``):
    iterations per step (nonlinear, nu = 1e-4 m/s); linear-corotational at least 5x faster per
    step than nonlinear; a step within 10x (nonlinear) and 5x (linearised) of its floor.
 
-Writes ``benchmarks/output/targets.json``, ``targets.md`` (the table of the README's
+Writes ``benchmarks/output/targets.json``, ``targets.md`` (the table of docs/performance.md's
 "Performance and accuracy" section) and ``targets.png`` (per-step cost by profile section,
 with the floor). Usage::
 

@@ -1,3 +1,4 @@
+# %% [markdown]
 # # Linearised against nonlinear: Eq. (8) in the global frame, in the rigid frame, and F in full
 #
 # The paper computes with the linear system (8): mass, stiffness and damping matrices made once
@@ -19,7 +20,7 @@
 # Run it with `mpirun -n 2 .venv/bin/python demos/demo_linear_vs_nonlinear.py`. Under the `CI`
 # environment variable it runs a coarse mesh and a shortened drive.
 
-# +
+# %%
 import os
 import pathlib
 
@@ -36,27 +37,27 @@ quick = ["time.drive_time=0.05", "mesh.size=0.02", "mesh.tread_size=0.02"] \
 root = pathlib.Path("results") / "demo_linear_vs_nonlinear"
 kinds = ("nonlinear", "linear-corotational", "linear")
 folders = [root / kind for kind in kinds]
-# -
 
+# %% [markdown]
 # Each run writes the same files as `fenics-rolling run`: `timeseries.csv`, `probes.csv`,
 # `fields.xdmf` and `run.json` (with the timings and, for `"linear"`, its validity warning).
 
-# +
+# %%
 for kind, folder in zip(kinds, folders):
     scene = load_scene(None, quick + [f"model.kind={kind}"])
     code = runner.run(scene, str(folder), force=True, progress=False,
                       scene_source=f"default scene, model.kind = {kind}", comm=comm)
     if code != 0:
         raise SystemExit(code)
-# -
 
+# %% [markdown]
 # ## The comparison
 #
 # `compare_runs` (the `fenics-rolling compare` command) interpolates each run onto the drive
 # phase of the first one, the nonlinear reference, and writes `comparison.md`, `comparison.csv`,
 # `overlay.png` and `differences.png` into `comparison/`.
 
-# +
+# %%
 result = compare_runs([str(f) for f in folders], str(root / "comparison"), force=True,
                       comm=comm)
 for row in result["rows"]:
@@ -67,8 +68,8 @@ for row in result["rows"]:
                     f"max |dF_T| {row['max_abs_d_tangential_force']:.3g} N/m, "
                     f"max |dmu| {row['max_abs_d_friction_ratio']:.3g}")
 PETSc.Sys.Print(f"tables and plots in {root / 'comparison'}/")
-# -
 
+# %% [markdown]
 # ## What a reader sees
 #
 # - **Cost.** The linear kinds take a fraction of the nonlinear time per step. Their factor is
@@ -88,6 +89,5 @@ PETSc.Sys.Print(f"tables and plots in {root / 'comparison'}/")
 #   moment exceeds 5 % of the axle's moment. The paper's argument for (8) holds only in the
 #   rigid frame of Eq. (6).
 
-# +
+# %%
 PETSc.Sys.Print("fenics_rolling demo finished")
-# -

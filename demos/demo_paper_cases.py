@@ -1,3 +1,4 @@
+# %% [markdown]
 # # Driving, braking, towed and free rolling: the paper's cases side by side
 #
 # The paper names four ways to load a wheel through its axle: a driving moment M, a braking
@@ -13,7 +14,7 @@
 # Run it with `mpirun -n 2 .venv/bin/python demos/demo_paper_cases.py`. Under the `CI`
 # environment variable it runs a coarse mesh and short phases.
 
-# +
+# %%
 import os
 import pathlib
 
@@ -35,22 +36,22 @@ quick = ["mesh.size=0.02", "mesh.tread_size=0.02", "time.settle_time=0.06",
     if os.environ.get("CI") else []
 root = pathlib.Path("results") / "demo_paper_cases"
 cases = ("driving", "braking", "towed", "free_rolling")
-# -
 
+# %% [markdown]
 # ## The runs
 #
 # Each run writes what `fenics-rolling run` writes. That includes `patch.csv`: at every step,
 # every tread node in contact, with its slip velocity, pressure, traction and stick state.
 
-# +
+# %%
 for case in cases:
     scene = load_scene(here / "scenes" / f"{case}.toml", quick)
     code = runner.run(scene, str(root / case), force=True, progress=False,
                       scene_source=f"demos/scenes/{case}.toml", comm=comm)
     if code != 0:
         raise SystemExit(code)
-# -
 
+# %% [markdown]
 # ## The figures, and where each patch sticks
 #
 # `plot_folder` writes `figures/` and `report.md` into each run folder; the wheel pictures
@@ -58,7 +59,7 @@ for case in cases:
 # sticking nodes in the patch coordinate xi, which is +1 at the leading edge and −1 at the
 # trailing edge, over the last half of the drive.
 
-# +
+# %%
 zones = {}
 if comm.rank == 0:
     for case in cases:
@@ -71,15 +72,15 @@ if comm.rank == 0:
               f"{np.median(run.series['friction_ratio'][late]):+.3f}; stick fraction "
               f"{zones[case].get('stick_fraction', float('nan')):.2f}, stick zone at xi = "
               f"{zones[case].get('mean_xi_stick', float('nan')):+.2f}", flush=True)
-# -
 
+# %% [markdown]
 # ## Side by side
 #
 # One column per case: Fig. 2 (z̄₁ and the slip), Fig. 4 (the forces and μ̄ against s̄ with
 # Eq. (9)), and the patch map (slip velocity, then stick in blue and slip in orange, with the
 # leading edge up).
 
-# +
+# %%
 if comm.rank == 0:
     rows = ("fig2_rigid_body.png", "fig4_forces.png", "patch.png")
     fig = Figure(figsize=(4.0 * len(cases), 3.4 * len(rows)))
@@ -93,8 +94,8 @@ if comm.rank == 0:
     fig.tight_layout()
     fig.savefig(root / "side_by_side.png", dpi=100)
 PETSc.Sys.Print(f"side-by-side figure: {root / 'side_by_side.png'}")
-# -
 
+# %% [markdown]
 # ## What a reader sees
 #
 # - **Driving.** The friction is nearly saturated and the slip is negative: the tread slides
@@ -109,6 +110,5 @@ PETSc.Sys.Print(f"side-by-side figure: {root / 'side_by_side.png'}")
 # The patch maps show the details a mean value hides. In the default scene the stick zone
 # comes and goes with the contact vibrations.
 
-# +
+# %%
 PETSc.Sys.Print("fenics_rolling demo finished")
-# -

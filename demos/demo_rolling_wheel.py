@@ -1,3 +1,4 @@
+# %% [markdown]
 # # A driven visco-elastic wheel on a Winkler bedding
 #
 # This demo runs the default scene of `fenics_rolling`, the regime of the paper *Rolling contact
@@ -15,7 +16,7 @@
 # Run it with `mpirun -n 2 .venv/bin/python demos/demo_rolling_wheel.py`. Under the `CI`
 # environment variable it runs a shortened drive.
 
-# +
+# %%
 import os
 import pathlib
 
@@ -34,21 +35,21 @@ overrides = ["time.drive_time=0.05", "mesh.size=0.02", "mesh.tread_size=0.02"] \
     if os.environ.get("CI") else []
 scene = load_scene(None, overrides)
 folder = run_folder.prepare(pathlib.Path("results") / "demo_rolling_wheel", True, comm)
-# -
 
+# %% [markdown]
 # The scene is validated into frozen dataclasses; every value is in SI units.
 
-# +
+# %%
 PETSc.Sys.Print(f"wheel R = {scene.wheel.outer_radius} m, hub {scene.wheel.hub_radius} m; "
                 f"E = {scene.material.young_modulus:.3g} Pa; bedding k = "
                 f"{scene.bedding.modulus:.3g} Pa/m; M = {scene.loads.moment} N m/m; "
                 f"F_Z = {scene.loads.axle_force} N/m")
-# -
 
+# %% [markdown]
 # The data flow is one way: the scene gives the mesh and the problem (with its model kind),
 # the problem its solver, the mesh the output files; the time loop receives all of them.
 
-# +
+# %%
 profile = profiling.Profile(comm)               # started before the mesh: it times the set-up
 problem = models.create_problem(scene, comm)
 solver = select.create_solver(problem)
@@ -61,25 +62,25 @@ try:
     sim.run()
 finally:
     files.close()
-# -
 
+# %% [markdown]
 # ## What the run shows
 #
 # After the settle phase the bedding carries the total weight. This is the static equilibrium
 # that the settle test checks to 1e-3.
 
-# +
+# %%
 settled = [r for r in sim.rows if r["phase"] == "settle"][-1]
 PETSc.Sys.Print(f"settled: F_N = {settled['normal_force']:.2f} N/m, weight = "
                 f"{sim.weight:.2f} N/m, F_T = {settled['tangential_force']:.2e} N/m")
-# -
 
+# %% [markdown]
 # During the drive the friction is nearly saturated, $\bar\mu = F_T/F_N \approx \kappa$. The
 # tread slides backwards through the patch ($\bar s < 0$), and stick phases (μ̄ dips) alternate
 # with slip phases. The energy audit balances the work of the axle loads against the kinetic,
 # elastic, bedding and gravity energies and the viscous and friction dissipation.
 
-# +
+# %%
 drive = [r for r in sim.rows if r["phase"] == "drive" and r["dt"] > 0]
 late = drive[len(drive) // 2:]
 mu = np.array([r["friction_ratio"] for r in late])
@@ -97,8 +98,6 @@ PETSc.Sys.Print(f"{summary['dofs']} dofs on {comm.size} rank(s): "
                 f"{summary['newton']['mean_iterations_per_step']:.2f} Newton iterations per step")
 # Where the time went (the same profile ``fenics-rolling run`` prints and stores in run.json):
 PETSc.Sys.Print(profiling.format_profile(summary["profile"], summary["newton"]["steps"]))
-# -
 
-# +
+# %%
 PETSc.Sys.Print("fenics_rolling demo finished")
-# -

@@ -1,3 +1,4 @@
+# %% [markdown]
 # # The quasi-stationary rolling state and its stability
 #
 # The classical rolling-contact theories compute one state only: constant speed v and rotation
@@ -17,7 +18,7 @@
 # Run it with `mpirun -n 2 .venv/bin/python demos/demo_steady_rolling.py` (`CI` set: a coarse
 # mesh, fewer points). `fenics-rolling steady|stability` compute one state of a scene.
 
-# +
+# %%
 import os
 import pathlib
 
@@ -41,15 +42,15 @@ scene = load_scene(None, mesh + ["output.probes=[]"])
 solver = SteadySolver(scene, comm)
 solver.static()
 height = solver.summary()["centre_height"]
-# -
 
+# %% [markdown]
 # ## 1. The creep curve
 #
 # The wheel rolls at v = 1 m/s; the rotation rate is raised from v / h in steps, each state
 # continued from the last. At small creep F_T grows linearly (the adhesion zone carries it); it
 # saturates at kappa F_N once the whole patch slips.
 
-# +
+# %%
 speed = 1.0
 overspin = [0.0, 0.01] if ci else [0.0, 0.001, 0.002, 0.004, 0.007,
                                                         0.01, 0.015, 0.02, 0.03, 0.05]
@@ -60,8 +61,8 @@ for extra in overspin:
     PETSc.Sys.Print(f"slip ratio {curve[-1]['slip_ratio']:+.4e}: F_T/F_N = "
                     f"{curve[-1]['friction_ratio']:.4f}, M = {curve[-1]['moment']:.1f} N m/m, "
                     f"stick fraction {curve[-1]['stick_fraction']:.2f}")
-# -
 
+# %% [markdown]
 # ## 2. The contact patch of a driven state, and 3. its spectrum
 #
 # The state at 1 % overspin. Its modes come from the quadratic eigenproblem
@@ -70,7 +71,7 @@ for extra in overspin:
 # and the relabelling rotation (its `rigid_share` near 1) is the discretised neutral motion:
 # its frequency falls with h.
 
-# +
+# %%
 solver.at(-1.01 * speed / height, speed, 2)
 state = solver.summary()
 rows = solver.contact_rows()      # per tread facet: x - z1, y, p_n, p_t, slip, stick
@@ -84,10 +85,11 @@ nodes = comm.gather((solver.problem.V.tabulate_dof_coordinates()[:owned, :2],
                      shape.x.array.reshape(-1, 2)[:owned]), root=0)
 PETSc.Sys.Print(f"leading mode: {lead['real']:.4g} {lead['imag']:+.4g}i 1/s "
                 f"({lead['frequency_hz']:.3g} Hz, damping ratio {lead['damping_ratio']:.3g})")
-# -
 
-# ## 4. A stability diagram: the leading growth rate over speed and overspin
-# +
+# %% [markdown]
+# ## 4. A stability diagram: the leading growth rate over speed and overspin, and the figures
+
+# %%
 speeds = [2.0] if ci else [0.5, 1.0, 2.0, 4.0]
 spins = [0.01] if ci else [0.002, 0.005, 0.01, 0.02]
 growth = np.zeros((len(speeds), len(spins)))
@@ -96,11 +98,9 @@ for i, v in enumerate(speeds):
         solver.at(-(1.0 + extra) * v / height, v, 4)
         m, s, _ = stability.spectrum(solver, 4)
         growth[i, j] = stability.verdict(m, s)["leading_eigenvalue"]["real"]
-# -
 
-# ## The figures
-# +
-if comm.rank == 0:
+# %%
+if comm.rank == 0:                                 # the figures
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -136,15 +136,15 @@ if comm.rank == 0:
     fig.savefig(out / "leading_mode.png", dpi=120)
     print(f"figures in {out}/: steady_rolling.png, leading_mode.png")
     print("fenics_rolling demo finished")
-# -
 
+# %% [markdown]
 # ## What a reader sees
 #
 # - **The creep curve** rises linearly and bends over towards kappa as the stick zone shrinks.
 # - **The patch.** The points stick at the leading edge, where they enter the patch unloaded
 #   and unstrained, and slip towards the trailing edge, as Carter's theory says; the stick zone
 #   is resolved by the mesh only to within a few elements (the friction is upwinded along the
-#   tread; README, "The steady state and its stability").
+#   tread; docs/steady.md).
 # - **The spectrum.** Every elastic mode of the default regime decays: the bounce at ~8.8 Hz
 #   (damping ratio 1.5 %) is the slowest, the 16 Hz pitch next: the 8 and 16 Hz the transient
 #   runs show in F_N and F_T. The paper's driven wheel has a stable quasi-stationary state.

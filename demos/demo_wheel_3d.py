@@ -1,3 +1,4 @@
+# %% [markdown]
 # # A driven 3D tyre on a Winkler bedding
 #
 # The wheel of the default scene as a tyre of width w = 0.2 m (paper, Sec. 2: Omega in R^3),
@@ -12,7 +13,7 @@
 # and a short drive. Results go to `results/demo_wheel_3d`: the time series, the patch, the
 # fields for ParaView, and the figures (`figures/lateral.png` has the footprint).
 
-# +
+# %%
 import os
 import pathlib
 
@@ -30,9 +31,8 @@ overrides = ["time.drive_time=0.02", "mesh.size=0.06", "mesh.tread_size=0.06",
              "time.settle_time=0.08", "output.every=5"] if os.environ.get("CI") else []
 scene = load_scene(here / "scenes" / "wheel_3d.toml", overrides)
 folder = run_folder.prepare(pathlib.Path("results") / "demo_wheel_3d", True, comm)
-# -
 
-# +
+# %%
 w = scene.wheel
 PETSc.Sys.Print(f"tyre R = {w.outer_radius} m, hub {w.hub_radius} m, width {w.width} m; "
                 f"F_G = {scene.loads.axle_load} N, M = {scene.loads.moment} N m, "
@@ -41,15 +41,15 @@ PETSc.Sys.Print(f"tyre R = {w.outer_radius} m, hub {w.hub_radius} m, width {w.wi
 status = runner.run(scene, str(folder), force=True, progress=False,
                     scene_source="demos/scenes/wheel_3d.toml", comm=comm)
 assert status == 0, f"the run ended with status {status}"
-# -
 
+# %% [markdown]
 # ## What the run shows
 #
 # Settled, the bedding carries the weight (the 3D tests check 1e-3). In the drive the friction
 # force (F_T, F_lat) is opposite to the rigid-body slip (s, s_lat) and, where the patch
 # slides, of magnitude kappa F_N.
 
-# +
+# %%
 if comm.rank == 0:
     run = plotting.load_run(folder)
     s = run.series
@@ -69,14 +69,13 @@ if comm.rank == 0:
     t = run.meta["timings"]
     print(f"{run.meta['dofs']} dofs on {comm.size} rank(s): {1e3 * t['per_step']:.1f} ms per "
           f"step, {run.meta['newton']['mean_iterations_per_step']:.2f} iterations per step")
-# -
 
+# %% [markdown]
 # The figures of a run, as `fenics-rolling plot` draws them (3D: no wheel pictures; open
 # `fields.xdmf` in ParaView, e.g. with a "Warp By Vector" of the displacement).
 
-# +
+# %%
 if comm.rank == 0:
     files, note = plotting.plot_folder(folder, pictures=False)
     print(f"figures in {folder}/figures: {', '.join(f.name for f in files)}")
 PETSc.Sys.Print("fenics_rolling demo finished")
-# -

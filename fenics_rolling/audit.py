@@ -24,7 +24,7 @@ wrong level.)
 ``TimeSeries.row`` evaluates the rigid-body motion of Eq. (6) and the energies at the stored
 state, and the contact forces F_N, F_T, mu = F_T / F_N, the patch's length and stick fraction at
 the step's force level: their sum over the steps, F dt, is the impulse the steps applied. The
-columns and their units are ``output.TIMESERIES_COLUMNS`` (README, "Outputs").
+columns and their units are ``output.TIMESERIES_COLUMNS`` (docs/guide.md, "Outputs").
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ from mpi4py import MPI
 
 from fenics_rolling import compat, field_parts, profiling
 
-#: Columns of timeseries.csv, in order (units in the README).
+#: Columns of timeseries.csv, in order (units in docs/guide.md).
 TIMESERIES_COLUMNS = (
     "t", "phase", "z1", "z2", "alpha", "v1", "v2", "omega", "slip_velocity", "slip_ratio",
     "patch_slip_velocity", "force_time", "normal_force", "tangential_force", "friction_ratio",

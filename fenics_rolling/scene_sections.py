@@ -333,7 +333,7 @@ class Solver(Section):
 
     Attributes:
         snes_type: The nonlinear kind's solver: ``"auto"`` (the default: ``"condensed"`` in 2D
-            and for 3D meshes below ``solvers.select.GAMG_FROM_DOFS`` dofs, else ``"newtonls"``; README
+            and for 3D meshes below ``solvers.select.GAMG_FROM_DOFS`` dofs, else ``"newtonls"``; docs/3d.md
             "Solvers for 3D"), ``"condensed"`` (the linear kinds' condensed Newton on the
             nonlinear residual, ``solvers.condensed.CondensedNewton``, with exact Newton for a step it
             does not solve, ``solvers.fallback.FallbackSolver``), or the PETSc SNES types

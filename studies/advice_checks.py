@@ -13,7 +13,7 @@ the fine run's own estimated error, the two runs' wall times, and the advice's o
     .venv/bin/python studies/advice_checks.py [--out results/advice_checks] [--only NAME]
         [--force | --reuse]
 
-Writes ``checks.json`` and ``checks.md`` (the README's table) in ``--out``, and the folders of
+Writes ``checks.json`` and ``checks.md`` (docs/advisor.md's table) in ``--out``, and the folders of
 the advice and the runs. Hours of CPU for all three; ``--only`` one scene.
 """
 
@@ -117,7 +117,7 @@ def chosen_overrides(plan: advise.Plan, chosen: dict) -> list[str]:
 
 
 def table(results: dict) -> str:
-    """The README's table: per scene (and variant) and target, the advice's predicted error
+    """docs/advisor.md's table: per scene (and variant) and target, the advice's predicted error
     (on the calibration drive) and the advised full run's distance to the fine full run, both
     relative to the value, and the wall times (serial, the machine shared by two checks)."""
     lines = ["| scene | advised | target | predicted error | advised vs fine run | advised "

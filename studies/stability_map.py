@@ -28,7 +28,7 @@ case, ``COLUMNS``), ``map_regularisation_velocity.png``, ``map_bedding_modulus.p
 ``map_young_modulus.png``, the rotation study's ``linear_rotation.csv``,
 ``linear_rotation_curves.csv`` and ``linear_rotation.png``, ``summary.txt`` (classes, the
 largest stable dt per value, the rotation angles), and each case's ``run.json`` and
-``timeseries.csv`` under ``cases/``. Measured results: the README's "Performance and accuracy".
+``timeseries.csv`` under ``cases/``. Measured results: docs/performance.md.
 
     .venv/bin/python studies/stability_map.py --quick     # 3-5 minutes on 2 cores
     .venv/bin/python studies/stability_map.py             # all combinations: about an hour

@@ -35,7 +35,7 @@ factorial (108 cases, 0.5 s drive, a night). ``--set section.key=value`` adds ov
 every case and the reference, after the base (drive time, no probes) and before the grid's
 keys, which win; all are validated before anything runs. Since the reference is finer in
 space *and* time, a dt series flattens on its mesh's error once dt is small (and vice versa).
-The measured results are in the README's "Performance and accuracy".
+The measured results are in docs/performance.md.
 
     .venv/bin/python studies/work_precision.py --quick [--ranks 2] [--out DIR] [--force]
         [--set section.key=value ...] [--timeout S]

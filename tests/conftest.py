@@ -136,7 +136,7 @@ def pytest_xdist_make_scheduler(config, log):
 # solvers of one equation) are compared column by column, each difference against the scale of
 # what the column measures, never against the column's own size: a residual, a slip in free
 # rolling, a lateral force or a velocity at rest is near zero by nature, and its own maximum is
-# round-off. The tolerances are fractions of these scales (README, "to round-off").
+# round-off. The tolerances are fractions of these scales (docs/verification.md, "to round-off").
 
 #: Same equations, same partition (a resumed run against the uninterrupted one): bitwise equal
 #: serially; on 2 ranks the order of MPI's and MUMPS' sums changes from run to run (measured up

@@ -210,7 +210,7 @@ def test_a_free_rolling_tyre_reads_rigid_body_slip_but_its_patch_sticks():
     patch mostly sticks (stick fraction 0.86) and the p_n-weighted patch-mean slip velocity is
     ~0 (measured 1.8e-4 m/s), while the rigid-body slip s = v1 - omega h is positive (measured
     3.3e-3 m/s, 0.65 % of v): the tyre rolls at an effective radius above the centre's height h
-    (README, slip_velocity). Asserted: s > 1e-3 m/s and |patch slip| < s / 5."""
+    (docs/guide.md, slip_velocity). Asserted: s > 1e-3 m/s and |patch slip| < s / 5."""
     sim = simulation("loads.moment=0.0", "loads.axle_force=0.0", "time.initial_speed=0.5",
                      "time.settle_time=0.1", "loads.ramp_time=0.03", "time.drive_time=0.15")
     sim.run()

@@ -218,7 +218,7 @@ def test_regularisation_study_analysis_and_bad_input(tmp_path):
     stiffest case (s = s0 (1 + b / k_t)) the order log(99/9) / log(10) of
     (1/k_t - 1/k_max); a failed stiffest case makes the next one the reference. A bad --set
     ends the study with one line and exit status 2 before any case runs. (The study's runs
-    themselves are measured by the study, README "Friction laws"; the shared case runner has
+    themselves are measured by the study, docs/friction.md; the shared case runner has
     the other studies' smoke tests.)"""
     sys.path.insert(0, str(ROOT / "studies"))
     import regularisation as reg

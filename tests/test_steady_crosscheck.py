@@ -66,7 +66,7 @@ def test_transient_tends_to_the_steady_state():
     assert std["tangential_force"] < 0.9 * np.std(f[early])
 
 
-#: The unstable state (README "Where it moves, and where it grows"): 8 m/s, 3 % overspin, the
+#: The unstable state (docs/steady.md, "Where it moves, and where it grows"): 8 m/s, 3 % overspin, the
 #: patch in full sliding; the pitch mode grows (+2.35 + 99.9i on the 0.02/0.01 mesh; on this
 #: coarse tread 0.02 m: +2.265 + 99.87i). The step 2 ms: the run's step control halves it to
 #: 1 ms at ~0.2 s (a quarter of the contact length a step, 13 mm; the fit interpolates onto
