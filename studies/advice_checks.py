@@ -40,6 +40,8 @@ FINE_SOLVER_3D = ["solver.snes_type=condensed"]
 #: name: (scene file or None, targets, the advice's variants: extra arguments of each)
 SCENES = {
     "default": (None, ["friction_ratio=1%", "slip_velocity=10%"], [[]]),
+    # the accumulated travel and a tighter slip (issue 28's check)
+    "default_travel": (None, ["z1=0.1%", "slip_velocity=5%"], [[]]),
     "stiff_rolling": (ROOT / "demos/scenes/stiff_rolling.toml",
                       ["z1=2%", "friction_ratio=2%"], [[], ["--fix", "degree"]]),
     "lateral_3d": (ROOT / "demos/scenes/lateral_3d.toml",
