@@ -66,7 +66,7 @@ test-serial: setup
 	$(PYTEST_SERIAL) tests
 
 # The edit loop: serial only, without the slow-marked tests and the files that run whole
-# scenes as processes or long drives (README, "Tests and benchmarks"). CI runs `make test`.
+# scenes as processes or long drives (docs/verification.md, "The suite"). CI runs `make test`.
 QUICK_LEAVES_OUT := test_demos test_steady_crosscheck test_wheel_3d test_hard_kill test_carter \
 	test_work_precision test_stability_map
 test-quick: setup

@@ -154,9 +154,9 @@ class CompileCount:
             return 0
         from fenics_rolling import compat
 
-        try:
-            return sum(1 for _ in Path(compat.jit_cache_dir()).glob("*.so"))
-        except OSError:
+        try:           # a status line: never the reason a run fails
+            return sum(1 for _ in Path(compat.jit_cache_dir()).expanduser().glob("*.so"))
+        except Exception:
             return 0
 
     def line(self, what: str = "set up") -> str:

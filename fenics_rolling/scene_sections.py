@@ -269,7 +269,7 @@ class Time(Section):
     drive_time: float = quantity("s", ge=0.0)
     integrator: str = choice(("generalized-alpha", "newmark"))
     rho_inf: float = quantity("-", ge=0.0, le=1.0)
-    settle_damping: float | str = quantity("1/s", ge=0.0)  # or "auto": see __post_init__
+    settle_damping: float | str = quantity("1/s", ge=0.0, auto=True)
     initial_speed: float = quantity("m/s")
 
     def __post_init__(self) -> None:
@@ -277,12 +277,7 @@ class Time(Section):
         validate(self, "initial_speed", "dt", "dt_min")
         if self.dt_min > self.dt:
             fail("time.dt_min", self.dt_min, f"must be <= time.dt ({num(self.dt)})")
-        validate(self, "settle_time", "drive_time", "integrator", "rho_inf")
-        damping = self.settle_damping
-        if not (isinstance(damping, str) and damping == "auto"):
-            if isinstance(damping, (str, bool)) or not isinstance(damping, (int, float)):
-                fail("time.settle_damping", damping, "must be 'auto' or a number >= 0")
-            validate(self, "settle_damping")
+        validate(self, "settle_time", "drive_time", "integrator", "rho_inf", "settle_damping")
 
 
 #: The model kinds, see `Model`.

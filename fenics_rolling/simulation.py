@@ -400,12 +400,20 @@ class Simulation:
             p.set_force_level()
 
     def start_drive_from(self, u: np.ndarray, v: np.ndarray) -> None:
-        """Start the drive at the current time from the state (u, v) (dof arrays of the
-        problem's space), without a settle: a steady state's displacement and ground-frame
+        """Start the drive of a fresh simulation at t = 0 from the state (u, v) (dof arrays of
+        the problem's space), without a settle: a steady state's displacement and ground-frame
         velocity (``steady.solver.SteadySolver.update_fields``, the same mesh), so that the
         transient model starts on it and its departure can be measured against the steady
-        state's eigenvalues. The loads are the drive's from here (``loads.ramp_time`` 0 puts
-        them on at once); the acceleration follows from the equation of motion."""
+        state's eigenvalues. The loads, the weight's included, ramp from t = 0, so the scene
+        needs ``loads.ramp_time = 0`` for them to be on at once; the acceleration follows from
+        the equation of motion, the validity angle from this state's strain energy, and the
+        exact laws' anchors are set from it."""
+        if self.rows or self.t != 0.0:
+            raise ValueError("start_drive_from: a fresh simulation only (it has steps already)")
+        if self.scene.loads.ramp_time != 0.0:
+            raise ValueError(f"start_drive_from: loads.ramp_time = "
+                             f"{self.scene.loads.ramp_time}: must be 0 (the weight would ramp "
+                             "up from zero, off the state)")
         p = self.problem
         p.u_n.x.array[:] = u
         p.v_n.x.array[:] = v
@@ -413,6 +421,7 @@ class Simulation:
         p.integrator.settle_damping.value = 0.0
         self.settle_end, self.phase, self.dt = self.t, "drive", self.scene.time.dt
         p.set_force_level()
+        p.update_stick_anchor()
         self.consistent_acceleration()
         self._record(0.0, 0, 0)
         self.validity.set_angle(p, self.rows[-1]["strain_energy"])

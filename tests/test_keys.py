@@ -41,9 +41,32 @@ def test_every_declared_key_has_its_unit_default_and_meaning_in_the_default_scen
         assert value == written, f"{k.section}.{k.name}: {value} != {written}"
 
 
+def _outside(allowed: str):
+    """Values just outside the range an 'allowed' text states, and the words the refusal
+    must carry: "> 0" -> 0, ">= 0" -> -1e-9, "in (-1, 0.5)" -> -1 and 0.5, "one of ..." -> a
+    value of none of them; [] where the text states no bound ("a number", a list)."""
+    import re
+
+    range_ = re.match(r"^a number (>=|>|<=|<) (\S+?)(,|$)", allowed)
+    if range_:
+        sign, bound = range_.group(1), float(range_.group(2))
+        step = {">": 0.0, ">=": -1e-9, "<": 0.0, "<=": 1e-9}[sign] * max(abs(bound), 1.0)
+        return [(bound + step, f"{sign} ")]
+    interval = re.match(r"^a number in ([\[(])(\S+), (\S+?)([\])])", allowed)
+    if interval:
+        low, high = float(interval.group(2)), float(interval.group(3))
+        out = [low if interval.group(1) == "(" else low - 1e-9 * max(abs(low), 1.0),
+               high if interval.group(4) == ")" else high + 1e-9 * max(abs(high), 1.0)]
+        return [(value, "must be in ") for value in out]
+    if allowed.startswith("one of "):
+        return [("not-one-of-them", "must be")]
+    return []
+
+
 def test_the_allowed_values_are_what_the_checks_refuse_beyond():
-    """The 'allowed' column is the checks' own words: a value just outside a stated bound is
-    refused, with that bound in the one-line message."""
+    """The 'allowed' column is the checks' own words, for every key: a value just outside a
+    stated bound, or one of none of the stated choices, is refused with one line naming the
+    key; every default that is a word ("auto", "none") is among the allowed values."""
     import pytest
 
     from fenics_rolling.scene import SceneError
@@ -52,10 +75,17 @@ def test_the_allowed_values_are_what_the_checks_refuse_beyond():
     assert by_name["material.poisson_ratio"].allowed == "a number in (-1, 0.5)"
     assert by_name["mesh.degree"].allowed == "one of 1, 2"
     assert by_name["mesh.tread_size"].allowed == 'a number > 0, or "auto"'
-    with pytest.raises(SceneError, match=r"in \(-1, 0.5\)"):
-        load_scene(None, ["material.poisson_ratio=0.5"])
-    with pytest.raises(SceneError, match="> 0"):
-        load_scene(None, ["wheel.outer_radius=0"])
+    checked = 0
+    for name, key in by_name.items():
+        if key.default.startswith('"') and key.default.strip('"') in ("auto", "none"):
+            assert key.default in key.allowed, (name, key.default, key.allowed)
+        for value, words in _outside(key.allowed):
+            text = value if isinstance(value, str) else repr(value)
+            with pytest.raises(SceneError) as err:
+                load_scene(None, [f"{name}={text}"])
+            assert name in str(err.value) and words in str(err.value), (name, str(err.value))
+            checked += 1
+    assert checked >= 40          # the numbers with a bound and the choices: most keys
 
 
 def test_the_command_prints_the_page_and_refuses_a_bad_out(tmp_path):

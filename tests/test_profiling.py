@@ -49,3 +49,21 @@ def test_a_stopped_outer_section_closes_what_was_left_open_inside():
     outer.stop()
     assert not profiling._OPEN
     assert profile.seconds("jit") >= 0.005
+
+
+def test_the_first_runs_line_counts_the_modules_the_jit_added(tmp_path, monkeypatch):
+    """``CompileCount``: the modules added to the JIT cache during the set-up (its *.so files),
+    or "from the JIT cache" where none were; a cache folder that does not exist yet counts 0."""
+    from mpi4py import MPI
+
+    from fenics_rolling import compat, profiling
+
+    cache = tmp_path / "fenics"
+    monkeypatch.setattr(compat, "jit_cache_dir", lambda: cache)
+    count = profiling.CompileCount(MPI.COMM_SELF)
+    assert "from the JIT cache" in count.line()
+    cache.mkdir()
+    for name in ("libffcx_forms_a.cpython.so", "libffcx_elements_b.cpython.so", "x.c"):
+        (cache / name).write_text("")
+    assert "2 modules compiled by the JIT" in count.line()
+    assert "from the JIT cache" in profiling.CompileCount(MPI.COMM_SELF).line()

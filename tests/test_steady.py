@@ -46,7 +46,9 @@ def driven():
     scene = load_scene(None, STEADY + [f"steady.slip_ratio={SLIP_RATIO}",
                                        f"steady.speed={SPEED}", "steady.continuation_steps=2"])
     solver = SteadySolver(scene, MPI.COMM_WORLD)
-    return solver, solver.solve(scene.steady)
+    state = solver.solve(scene.steady)
+    solver.first_counts = (solver.factorisations, solver.chord_steps)   # before other tests
+    return solver, state
 
 
 def test_static_state_is_the_settled_wheel():
@@ -85,12 +87,14 @@ def test_static_state_is_the_settled_wheel():
 
 
 def test_a_reused_factor_and_the_load_steps_reach_the_same_state(driven, monkeypatch):
-    """Newton's chord steps (the factor kept while |R| halves, ``REUSE_CONTRACTION``) and the
-    static solve's full load at once converge to the state that a fresh Jacobian at every
-    iteration and the static solve in ``LOAD_STEPS`` give: the same equations, to the same
-    residual tolerance (1e-9 of the weight; the states then agree to ~1e-8 of the weight in
-    the forces and 1e-6 of v in the slip, and 1e-4 of F_N is far above that and far below the
-    physics' scales). The reused factor is what makes it cheaper: fewer factorisations."""
+    """Newton's chord steps (the factor kept while each step cuts |R| to a quarter,
+    ``REUSE_CONTRACTION``) and the static solve's full load at once converge to the state that
+    a fresh Jacobian at every iteration and the static solve in ``LOAD_STEPS`` give: the same
+    equations, to the same residual tolerance (1e-9 of the weight). The two searches for Omega
+    stop within their own tolerance of the slip ratio, 1e-6 + 1e-4 |s| = 2e-6, where the creep
+    slope dF_T/ds is ~60 kappa F_N: the forces may differ by ~2.4e-4 of the weight, so 1e-3 of
+    it (and 1e-4 of v in the slip, 2e-6 v apart at most). The reused factor is what makes it
+    cheaper: fewer factorisations (the fixture's counts, taken right after its solve)."""
     from fenics_rolling.steady import solver as steady_solver
 
     solver, state = driven
@@ -100,12 +104,13 @@ def test_a_reused_factor_and_the_load_steps_reach_the_same_state(driven, monkeyp
     fresh._static(steady_solver.LOAD_STEPS)
     monkeypatch.setattr(fresh, "static", lambda: None)                # keep the stepped one
     other = fresh.solve(scene.steady)
-    assert fresh.chord_steps == 0 and solver.chord_steps > 0
-    assert solver.factorisations < fresh.factorisations
+    factorisations, chord_steps = solver.first_counts
+    assert fresh.chord_steps == 0 and chord_steps > 0
+    assert factorisations < fresh.factorisations
     weight = solver.problem.force_scale
     for key in ("tangential_force", "normal_force", "axle_force"):
-        assert abs(other[key] - state[key]) < 1e-4 * weight, key
-    assert abs(other["moment"] - state["moment"]) < 1e-4 * weight * scene.wheel.outer_radius
+        assert abs(other[key] - state[key]) < 1e-3 * weight, key
+    assert abs(other["moment"] - state["moment"]) < 1e-3 * weight * scene.wheel.outer_radius
     assert abs(other["slip_velocity"] - state["slip_velocity"]) < 1e-4 * SPEED
 
 

@@ -345,3 +345,36 @@ def test_the_error_bars_hold_the_upwindings_sensitivity():
         assert e.stabilisation == pytest.approx(spread, abs=1e-9 * abs(e.value))
         assert e.tolerance >= e.stabilisation > 0.0
         assert e.status == "decaying" and e.stabilisation < 0.2 * abs(e.value.real)
+
+
+def test_the_static_solve_falls_back_to_load_steps(monkeypatch):
+    """Where the full load at once fails (``SteadyDiverged``, forced here on the first try),
+    the static solve goes on in ``LOAD_STEPS`` from zero and reaches the state that the full
+    load gives: F_N = the weight to the solver's tolerance (1e-9 W), the centre at the same
+    height to 1e-6 of the static sink (the same equations, the same residual tolerance)."""
+    from mpi4py import MPI
+
+    from fenics_rolling.steady import solver as steady_solver
+
+    scene = load_scene(None, COARSE)
+    direct = steady_solver.SteadySolver(scene, MPI.COMM_WORLD)
+    direct.static()
+    reference = direct.summary()
+    stepped = steady_solver.SteadySolver(scene, MPI.COMM_WORLD)
+    tried = []
+    real = stepped._static
+
+    def failing_first(factors):
+        tried.append(tuple(factors))
+        if len(tried) == 1:
+            raise steady_solver.SteadyDiverged("forced: the full load at once failed")
+        real(factors)
+
+    monkeypatch.setattr(stepped, "_static", failing_first)
+    stepped.static()
+    state = stepped.summary()
+    assert tried == [(1.0,), tuple(steady_solver.LOAD_STEPS)]
+    weight = stepped.problem.weight
+    assert abs(state["normal_force"] - weight) < 1e-6 * weight
+    sink = scene.wheel.outer_radius - reference["centre_height"]
+    assert abs(state["centre_height"] - reference["centre_height"]) < 1e-6 * sink
