@@ -68,9 +68,18 @@ class CondensedNewton:
     #: many bytes on a rank (8 bytes x owned dofs x columns computed: all of the default 2D
     #: wheel's tread, 63 MB serially); they save the second solve of each iteration.
     MAX_COLUMN_BYTES = 256 * 2**20
-    #: Corrections kept for the Anderson acceleration (PETSc option -rolling_anderson_depth; 0
-    #: turns it off).
+    #: Corrections kept for the Anderson acceleration while the settle damping is on (PETSc
+    #: option -rolling_anderson_depth; 0 turns it off). The stored tangent leaves that damping
+    #: out, a linear error (contraction ~0.1) that the mixing removes: the settle takes 2.5
+    #: instead of 3.2 iterations a step. Without it (the drive) the tangent misses only terms
+    #: of the order of the strain, whose error points a new way each iteration, and the mixing
+    #: costs iterations: with it over the whole run against the settle alone, the default
+    #: scene took 4.16 against 4.06 a step (the time per step within this host's noise), the
+    #: wheel pushed to 1 m/s 6.56 against 5.85, the corotational kind 3.70 against 3.21
+    #: (2026-12-25, this session's machine, serially). So the drive uses
+    #: ``DRIVE_ANDERSON_DEPTH`` unless the option is given, which then holds in both.
     ANDERSON_DEPTH = 3
+    DRIVE_ANDERSON_DEPTH = 0
 
     def __init__(self, problem, tangent, *, atol: float, max_iterations: int,
                  rtol: float = 1e-10):
@@ -111,6 +120,9 @@ class CondensedNewton:
         self.factorisations = 0
         self.monitor = options.hasName("rolling_snes_monitor")
         self.anderson_depth = options.getInt("rolling_anderson_depth", self.ANDERSON_DEPTH)
+        self.drive_anderson_depth = (self.anderson_depth
+                                     if options.hasName("rolling_anderson_depth")
+                                     else self.DRIVE_ANDERSON_DEPTH)
 
     @property
     def type(self) -> str:
@@ -287,7 +299,8 @@ class CondensedNewton:
         entry = self._factor()
         norm = norm0 = self._residual()
         iterations, converged = 0, False
-        mixing = AndersonMixing(self.anderson_depth)
+        settling = float(p.integrator.settle_damping.value) > 0.0
+        mixing = AndersonMixing(self.anderson_depth if settling else self.drive_anderson_depth)
         while True:
             if self.monitor and self.comm.rank == 0:
                 print(f"    {iterations:2d} condensed Newton residual norm {norm:.6e}")
