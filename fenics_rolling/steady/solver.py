@@ -105,8 +105,12 @@ class SteadySolver:
         self._powers = ScalarSet(p.msh, f.power_forms(), comm)    # one JIT module
         self.axle_force = 0.0
         self.moment = 0.0
+        #: Newton steps of the converged solves (``newton_iterations`` in the summary): the
+        #: accepted ones, fresh or chord; a rejected chord step, retaken with a fresh Jacobian,
+        #: counts once, and a solve that failed (a continuation step halved) not at all
         self.iterations = 0
-        #: Jacobians factorised, and steps taken with a reused factor (``newton``)
+        #: Jacobians factorised (the failed solves' included), and steps taken with a reused
+        #: factor (``newton``)
         self.factorisations = self.chord_steps = 0
         self._columns = None     # (Y_f, Y_m, Schur complement) of the current factor
         self._patch = None
