@@ -96,8 +96,9 @@ def markdown() -> str:
     for key in keys():
         if key.section != current:
             current = key.section
-            lines += ["", f"## [{current}]", "", "| key | unit | allowed | default | meaning |",
-                      "|---|---|---|---|---|"]
+            lines += ([""] if lines[-1] else []) + [
+                f"## [{current}]", "", "| key | unit | allowed | default | meaning |",
+                "|---|---|---|---|---|"]
         lines.append(f"| `{key.name}` | {_cell(key.unit)} | {_cell(key.allowed)} | "
                      f"`{_cell(key.default)}` | {_cell(key.meaning)} |")
-    return "\n".join(lines).replace("\n\n\n", "\n\n") + "\n"
+    return "\n".join(lines) + "\n"

@@ -159,11 +159,11 @@ class CompileCount:
         except Exception:
             return 0
 
-    def line(self, what: str = "set up") -> str:
+    def line(self) -> str:
         """E.g. "set up in 7.2 s (22 modules compiled by the JIT: a first run of this scene
         on this machine)" or "set up in 0.3 s (the forms from the JIT cache)"."""
         new = self._count() - self.before
         took = time.perf_counter() - self.start
-        return (f"{what} in {took:.1f} s ({new} module{'s' * (new != 1)} compiled by the JIT: "
-                "a first run of this scene on this machine)" if new > 0
-                else f"{what} in {took:.1f} s (the forms from the JIT cache)")
+        what = (f"{new} module{'s' * (new != 1)} compiled by the JIT: a first run of this scene "
+                "on this machine" if new > 0 else "the forms from the JIT cache")
+        return f"set up in {took:.1f} s ({what})"

@@ -179,14 +179,14 @@ class SteadySolver:
 
         The factor of the Jacobian is kept between iterations and between calls (a chord step,
         ~1/15 of a fresh one: assembly and factorisation are ~94 % of an iteration) while
-        it contracts |R| by at least ``REUSE_CONTRACTION``; a chord step that does worse, or
-        needs a backtrack, is taken again with a fresh Jacobian. The converged state is the
-        same: the test is on the true residual."""
+        it contracts |R| by at least ``REUSE_CONTRACTION``; a chord step that does worse is
+        taken again with a fresh Jacobian, and only a fresh step backtracks. The converged
+        state is the same: the test is on the true residual."""
         self._factor = factor
         x = compat.petsc_vector(self.forms.x)
         norm = self._assemble_residual()
         maxit = self.scene.solver.max_iterations
-        y, dx = self.b.duplicate(), self.b.duplicate()
+        y, dx, x0 = self.b.duplicate(), self.b.duplicate(), self.b.duplicate()
         for it in range(maxit + 1):
             self._say_progress(it, norm)
             if norm <= self.tolerance:
@@ -194,40 +194,49 @@ class SteadySolver:
                 return it
             if it == maxit:
                 break
+            x.copy(x0)
+            loads0 = (self.axle_force, self.moment)
             chord = self._columns is not None and REUSE_CONTRACTION > 0.0
+            if chord:
+                trial = self._update(x, x0, loads0, y, dx, norm, backtrack=False)
+                if trial > REUSE_CONTRACTION * norm and trial > self.tolerance:
+                    # the stale factor did not contract enough: back, and a fresh Jacobian
+                    self._restore(x, x0, loads0)
+                    chord = False
             if not chord:
                 self._factorise()
-            x0, loads0 = x.copy(), (self.axle_force, self.moment)
-            while True:
-                d_load = self._direction(x, y, dx)
-                step = 1.0
-                for _ in range(8):      # backtracking on |R|: the bedding's kink can overshoot
-                    x.array[:] = x0.array + step * dx.array
-                    x.ghostUpdate(PETSc.InsertMode.INSERT, PETSc.ScatterMode.FORWARD)
-                    self.axle_force = loads0[0] + step * d_load[0]
-                    self.moment = loads0[1] + step * d_load[1]
-                    trial = self._assemble_residual()
-                    if not chord and (trial < (1.0 - 1e-4 * step) * norm
-                                      or norm <= 10.0 * self.tolerance):
-                        break
-                    if chord:
-                        break
-                    step *= 0.5
-                if not chord or trial <= REUSE_CONTRACTION * norm or trial <= self.tolerance:
-                    break
-                # the stale factor did not contract enough: back, and a fresh Jacobian
-                x.array[:] = x0.array
-                x.ghostUpdate(PETSc.InsertMode.INSERT, PETSc.ScatterMode.FORWARD)
-                self.axle_force, self.moment = loads0
-                self._assemble_residual()
-                self._factorise()
-                chord = False
+                trial = self._update(x, x0, loads0, y, dx, norm, backtrack=True)
             self.chord_steps += chord
             norm = trial
         raise SteadyDiverged(f"steady: Newton did not converge in {maxit} iterations at "
                              f"Omega = {float(self.forms.omega.value):.6g} rad/s, "
                              f"v = {float(self.forms.speed.value):.6g} m/s (|R| = {norm:.3g}, "
                              f"tolerance {self.tolerance:.3g})")
+
+    def _update(self, x, x0, loads0, y, dx, norm: float, backtrack: bool) -> float:
+        """x = x0 + dx, and the loads likewise, dx the step of the current factor for the
+        residual at x0 (in b); with ``backtrack`` the step is halved (up to 8 times: the
+        bedding's kink can overshoot) until |R| falls. Returns |R|, its residual in b."""
+        d_load = self._direction(x0, y, dx)
+        step = 1.0
+        for _ in range(8):
+            x.array[:] = x0.array + step * dx.array
+            x.ghostUpdate(PETSc.InsertMode.INSERT, PETSc.ScatterMode.FORWARD)
+            self.axle_force = loads0[0] + step * d_load[0]
+            self.moment = loads0[1] + step * d_load[1]
+            trial = self._assemble_residual()
+            if (not backtrack or trial < (1.0 - 1e-4 * step) * norm
+                    or norm <= 10.0 * self.tolerance):
+                break
+            step *= 0.5
+        return trial
+
+    def _restore(self, x, x0, loads0) -> None:
+        """Back to the state x0 and its loads, with its residual in b."""
+        x0.copy(x)
+        x.ghostUpdate(PETSc.InsertMode.INSERT, PETSc.ScatterMode.FORWARD)
+        self.axle_force, self.moment = loads0
+        self._assemble_residual()
 
     def _factorise(self) -> None:
         """The Jacobian at the current state, factorised; the responses to the two axle loads
