@@ -134,8 +134,7 @@ def sim_state(sim) -> dict:
         "validity": {"angle": sim.validity.angle, "angles": sim.validity.angles,
                      "stiffness": sim.validity.spurious_stiffness,
                      "warnings": sim.validity.warnings},
-        "step_limit": {"limited_steps": sim.step_limit.limited_steps,
-                       "smallest": sim.step_limit.smallest, "warning": sim.step_limit.warning},
+        "step_limit": sim.step_limit.state(),
         "factors": condensed.cached_coefficients() if hasattr(condensed, "cached_coefficients")
         else [],
         "factorisations": getattr(solver, "factorisations", 0),
@@ -206,9 +205,7 @@ def restore(sim, state: dict, fields: dict) -> None:
     v = state["validity"]
     sim.validity.angle, sim.validity.angles = v["angle"], v["angles"]
     sim.validity.spurious_stiffness, sim.validity.warnings = v["stiffness"], v["warnings"]
-    s = state["step_limit"]
-    sim.step_limit.limited_steps, sim.step_limit.smallest = s["limited_steps"], s["smallest"]
-    sim.step_limit.warning = s["warning"]
+    sim.step_limit.restore(state["step_limit"])
     condensed = getattr(sim.solver, "primary", sim.solver)
     if hasattr(condensed, "warm"):
         condensed.warm(state["factors"])

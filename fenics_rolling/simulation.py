@@ -16,19 +16,8 @@ Steps that do not converge are retried with half the step; after a run of easy s
 still fails at ``time.dt_min`` or after ``solver.max_retries`` halvings stops the run
 (``RunDiverged``).
 
-Besides convergence, the physics limits the step (``StepLimit``): a tread point must not pass
-more than one tread element (``mesh.tread_size``), nor a quarter of the contact length, in one
-step, or the patch is not resolved in time (a fast-spinning wheel turned 10 degrees a step at
-2 ms, and its contact forces were a multiple of the weight at one instant and zero the next).
-The step is time.dt / 2^k for the smallest k that meets this at the rotation rate at the start
-of the step; the run warns once where it cuts time.dt, and run.json's ``step_control`` says
-how many steps it cut and to what. The tread nodes' element-passing frequency
-|omega| R degree / tread_size is to stay below the Nyquist frequency 1 / (2 dt), so that the
-method's line does not alias into the spectra (the travel limit alone allows it up to 1 / dt;
-for P2 nodes, at twice the elements' frequency, it is the tighter limit). With
-``PASSING_LIMIT`` the step is cut for it down to time.dt_min (counted in ``step_control``);
-without (for now), and where time.dt_min cannot keep the line out, run.json's
-``step_control`` records the steps where it lies above and warns (``aliasing_warning``).
+Besides convergence, the physics limits the step (``step_control.StepLimit``: the tread's travel
+and its nodes' passing frequency).
 
 ``Simulation`` receives its problem, solver and recorder (``Simulation.from_scene`` builds them
 for a scene); each step's row comes from ``audit.TimeSeries``.
@@ -37,7 +26,6 @@ for a scene); each step's row comes from ``audit.TimeSeries``.
 from __future__ import annotations
 
 import logging
-import math
 
 import numpy as np
 from mpi4py import MPI
@@ -51,118 +39,12 @@ from fenics_rolling.physics.loads import LoadSchedule
 from fenics_rolling.scene import Scene
 from fenics_rolling.solvers import select
 from fenics_rolling.solvers.mass import ConsistentAcceleration
+from fenics_rolling.step_control import StepLimit
 
 logger = logging.getLogger(__name__)
 
 EASY_ITERATIONS = 4
 EASY_STEPS_TO_GROW = 5
-#: A tread point travels at most this many tread elements (mesh.tread_size) in one step ...
-TREAD_ELEMENTS_PER_STEP = 1.0
-#: ... and at most this part of the contact length.
-CONTACT_LENGTH_PER_STEP = 0.25
-#: The tread's nodes pass the patch at |omega| R / (tread_size / degree): that element-passing
-#: frequency is to stay at most this fraction of the Nyquist frequency 1 / (2 dt) ...
-PASSING_NYQUIST_FRACTION = 1.0
-#: ... which the step control enforces (cutting the step) only where this is True; else it
-#: records in run.json's step_control where the line lies above the Nyquist frequency, and
-#: warns there. Off for now: cutting the fast tests' steps to keep it (0.5 ms at 8 m/s on the
-#: coarse tread) made test_sliding_pitch_mode_grows_in_the_transient's fit fail, and the 4 m/s
-#: test_models run needs 0.5 ms by its end; those are to be re-measured first.
-PASSING_LIMIT = False
-
-
-class StepLimit:
-    """The largest step time.dt / 2^k over which the tread travels at most
-    ``TREAD_ELEMENTS_PER_STEP`` tread elements and ``CONTACT_LENGTH_PER_STEP`` of the contact
-    length, at the wheel's rotation rate omega (tread speed |omega| R relative to the centre),
-    and, with ``PASSING_LIMIT``, down to time.dt_min, whose Nyquist frequency 1 / (2 dt) is at
-    least the tread nodes' element-passing frequency |omega| R degree / tread_size over
-    ``PASSING_NYQUIST_FRACTION`` (the travel limit alone lets that line lie between 1 / (2 dt)
-    and 1 / dt, where it aliases into the spectra). Where the step taken does not keep it out,
-    it counts the steps and warns once (``summary``: run.json's step_control).
-
-    The travel limit guards the patch against being skipped; the passing limit keeps the
-    method's own line out of the band the spectra show. Neither is an accuracy criterion."""
-
-    def __init__(self, scene, comm):
-        self.scene, self.comm = scene, comm
-        self.limited_steps = 0
-        self.passing_steps = 0          # steps cut by the passing limit alone
-        self.aliased_steps = 0          # steps where time.dt_min could not keep it out
-        self.passing_ratio = 0.0        # the largest passing frequency / Nyquist frequency
-        self.smallest = scene.time.dt
-        self.warning: str | None = None
-        self.passing_warning: str | None = None
-
-    def passing_frequency(self, omega: float) -> float:
-        """The tread nodes' element-passing frequency (Hz) at the rotation rate omega."""
-        sc = self.scene
-        return abs(omega) * sc.wheel.outer_radius * sc.mesh.degree / sc.mesh.tread_size
-
-    def __call__(self, omega: float, contact_length: float, t: float) -> float:
-        sc = self.scene
-        travel = TREAD_ELEMENTS_PER_STEP * sc.mesh.tread_size
-        if contact_length > 0.0:
-            travel = min(travel, CONTACT_LENGTH_PER_STEP * contact_length)
-        speed = abs(omega) * sc.wheel.outer_radius
-        dt = sc.time.dt
-        # the passing limit: dt <= fraction / (2 f_pass), down to dt_min
-        passing = self.passing_frequency(omega)
-        k_pass = (max(math.ceil(math.log2(2.0 * passing * dt / PASSING_NYQUIST_FRACTION)), 0)
-                  if passing > 0.0 else 0)
-        k_floor = max(math.floor(math.log2(dt / sc.time.dt_min) + 1e-12), 0)
-        k_travel = math.ceil(math.log2(speed * dt / travel)) if speed * dt > travel else 0
-        k = max(k_travel, min(k_pass, k_floor) if PASSING_LIMIT else 0)
-        limit = dt / 2**k
-        self.passing_ratio = max(self.passing_ratio, 2.0 * passing * limit)
-        if k_pass > k:                  # the line above the step's Nyquist frequency
-            self._aliasing(t, omega, passing, limit)
-        if k == 0:
-            return dt
-        self.limited_steps += 1
-        self.smallest = min(self.smallest, limit)
-        if self.warning is None:
-            why = (f"its tread's nodes would pass the patch at {passing:.4g} Hz, above the "
-                   f"Nyquist frequency {0.5 / dt:.4g} Hz of the step (the line would alias "
-                   "into the spectra)" if k > k_travel else
-                   f"its tread would travel {1e3 * speed * dt:.3g} mm a step, more than "
-                   f"{1e3 * travel:.3g} mm (one tread element, mesh.tread_size, or a quarter "
-                   "of the contact length)")
-            self.warning = (
-                f"time.dt = {dt:.3g} s is too long for the rotation: at t = {t:.4g} s the wheel "
-                f"turns at {abs(omega):.3g} rad/s and {why}; the steps are cut to "
-                "time.dt / 2^k from here on (run.json: step_control)")
-            if self.comm.rank == 0:
-                logger.warning(self.warning)
-        if k > k_travel:                # cut by the passing limit
-            self.passing_steps += 1
-        return limit
-
-    def _aliasing(self, t: float, omega: float, passing: float, limit: float) -> None:
-        """Count, and warn once: the passing line above the Nyquist frequency of the step."""
-        self.aliased_steps += 1
-        if self.passing_warning is None:
-            why = ("the smallest step time.dt_min allows" if PASSING_LIMIT else
-                   "the step (the step control does not cut for it: PASSING_LIMIT)")
-            self.passing_warning = (
-                f"the tread's nodes pass the patch at {passing:.4g} Hz at t = {t:.4g} s "
-                f"({abs(omega):.3g} rad/s), above the Nyquist frequency {0.5 / limit:.4g} Hz "
-                f"of {why} ({limit:.3g} s): the element-passing line aliases into the spectra "
-                "(run.json: step_control)")
-            if self.comm.rank == 0:
-                logger.warning(self.passing_warning)
-
-    def summary(self) -> dict:
-        return {"limited_steps": self.limited_steps, "smallest_dt": self.smallest,
-                "tread_elements_per_step": TREAD_ELEMENTS_PER_STEP,
-                "contact_length_per_step": CONTACT_LENGTH_PER_STEP,
-                "passing_nyquist_fraction": PASSING_NYQUIST_FRACTION,
-                "passing_limited_steps": self.passing_steps,
-                "aliased_steps": self.aliased_steps,
-                "largest_passing_over_nyquist": self.passing_ratio,
-                "aliasing_warning": self.passing_warning}
-
-
 class RunDiverged(RuntimeError):
     """A step failed to converge even at the smallest allowed time step."""
 
@@ -227,10 +109,7 @@ class Simulation:
     def warnings(self) -> list[str]:
         """The run's warnings: the linear kind's validity, the step limit, PETSc options that
         had no effect (known at the end of the run)."""
-        limit = self.step_limit
-        passing = [limit.passing_warning] if limit.passing_warning and PASSING_LIMIT else []
-        return (self.validity.warnings + ([limit.warning] if limit.warning else []) + passing
-                + self.option_warnings)
+        return self.validity.warnings + self.step_limit.warnings() + self.option_warnings
 
     @property
     def end_time(self) -> float:

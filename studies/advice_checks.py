@@ -42,6 +42,8 @@ SCENES = {
     "default": (None, ["friction_ratio=1%", "slip_velocity=10%"], [[]]),
     # the accumulated travel and a tighter slip (issue 28's check)
     "default_travel": (None, ["z1=0.1%", "slip_velocity=5%"], [[]]),
+    # the travel alone, to a tolerance the ladder can vouch for (its order is observed)
+    "default_z1": (None, ["z1=3%"], [[]]),
     "stiff_rolling": (ROOT / "demos/scenes/stiff_rolling.toml",
                       ["z1=2%", "friction_ratio=2%"], [[], ["--fix", "degree"]]),
     "lateral_3d": (ROOT / "demos/scenes/lateral_3d.toml",

@@ -160,7 +160,10 @@ def test_corotational_follows_nonlinear_over_a_revolution_and_linear_departs():
     for name in ("tangential_force", "friction_ratio"):
         assert _rms_relative(linear, reference, name) > 1.0, name
     assert linear.rows[-1]["alpha"] < math.pi
-    assert len(summarise(linear)["warnings"]) == 1
+    # it says so once (its validity; at 0.5 ms steps, which the passing limit takes here, its
+    # spring-back also outruns the travel limit for a step: a second, step-control warning)
+    assert len([w for w in summarise(linear)["warnings"]
+                if w.startswith("model.kind = 'linear'")]) == 1
     assert summarise(corotational)["warnings"] == summarise(reference)["warnings"] == []
 
 

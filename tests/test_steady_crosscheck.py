@@ -83,8 +83,9 @@ def test_sliding_pitch_mode_grows_in_the_transient():
     0.02/0.01, 1 ms and 0.5 ms): the pencil's pitch term on [0.15, 0.6] s of the drive
     +2.09 ... +2.59 (six signals, both steps), 99.9 ... 100.2 rad/s, against the eigenvalue
     +2.347 + 99.92i; after the contact is lost (0.66 s) the growth slows to ~+0.5 ... +1.
-    This test (tread 0.02 m): z2 +2.19 + 99.72i, F_T +2.22 + 99.72i against +2.265 + 99.87i;
-    ~30 s warm (beside another job; ~50 s beside a 2-rank run)."""
+    This test (tread 0.02 m, its steps cut to 0.5 ms by the passing limit and fitted at that
+    step): z2 +2.245 + 100.09i, F_T +2.241 + 100.06i against +2.265 + 99.87i (at 2 ms steps,
+    before the limit: +2.19 + 99.72i, +2.22 + 99.72i); ~35 s warm."""
     from fenics_rolling.steady import crosscheck_fits as fits_
     from fenics_rolling.steady import stability
 
@@ -108,12 +109,16 @@ def test_sliding_pitch_mode_grows_in_the_transient():
     stick = np.array([r["stick_fraction"] for r in drive])
     late = t > t[0] + 0.15
     assert np.nanmean(stick[late]) < 0.1                                 # (almost) fully sliding
+    # the step control cuts 2 ms to 0.5 ms (the coarse tread's nodes pass the patch at ~800 Hz):
+    # the fit samples at the step taken (at 2 ms the resampling would fold that line in)
+    step = float(np.median([r["dt"] for r in drive[1:]]))
     for name in ("z2", "tangential_force"):
         y = np.array([r[name] for r in drive])
-        tu, yu = fits_.uniform(t, y, 2e-3)
+        tu, yu = fits_.uniform(t, y, step)
         fit = fits_.fit_decay(tu, yu, t[0] + 0.15, tu[-1], windows=3)
         terms = [m for m in fit["main_terms"] if m["share"] >= 0.05]
         near = min(terms, key=lambda m: abs(m["im"] - pitch.imag))
+        print(f"{name}: {near['re']:+.3f} {near['im']:+.2f}i against {pitch:.4g}")
         # the oscillation grows at the eigenvalue's rate: within 25 % of Re, 2 % of Im
         assert abs(near["im"] - pitch.imag) < 0.02 * pitch.imag
         assert abs(near["re"] - pitch.real) < 0.25 * pitch.real

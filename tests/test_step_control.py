@@ -84,17 +84,19 @@ def _limit(*overrides):
     from mpi4py import MPI
 
     from fenics_rolling.scene import load_scene
-    from fenics_rolling.simulation import StepLimit
+    from fenics_rolling.step_control import StepLimit
     return StepLimit(load_scene(None, list(overrides)), MPI.COMM_SELF)
 
 
-def test_the_passing_line_above_nyquist_is_recorded_in_step_control():
+def test_the_passing_line_above_nyquist_is_recorded_in_step_control(monkeypatch):
     """The default wheel (R = 0.3 m, P2, tread 9 mm) rolling at 4 m/s (13.3 rad/s): its tread
     travels 8 mm a 2 ms step, within one tread element, but its nodes (4.5 mm apart) pass the
     patch at 4 / 0.0045 = 889 Hz, above the Nyquist frequency 250 Hz. Without
-    ``PASSING_LIMIT`` (the default for now) the step stays 2 ms, and step_control records the
-    aliased step, the ratio 889 / 250 = 3.6 and the warning, which names both frequencies; the
-    run's own warnings (the advisor rejects warned runs) do not carry it."""
+    ``PASSING_LIMIT`` the step stays 2 ms, and step_control records the aliased step, the
+    ratio 889 / 250 = 3.6 and the warning, which names both frequencies; the run's own
+    warnings (the advisor rejects warned runs) do not carry it."""
+    from fenics_rolling import step_control
+    monkeypatch.setattr(step_control, "PASSING_LIMIT", False)
     omega = 4.0 / 0.3
     limit = _limit()
     assert limit.passing_frequency(omega) == pytest.approx(4.0 * 2 / 0.009)
@@ -103,36 +105,34 @@ def test_the_passing_line_above_nyquist_is_recorded_in_step_control():
     assert control["aliased_steps"] == 1 and control["limited_steps"] == 0
     assert control["largest_passing_over_nyquist"] == pytest.approx(889.0 / 250.0, rel=1e-3)
     assert "888.9 Hz" in control["aliasing_warning"] and "250 Hz" in control["aliasing_warning"]
-    assert limit.warning is None
+    assert limit.warning is None and limit.warnings() == []
     assert limit(0.5 / 0.3, 0.05, 1.1) == 2e-3              # 111 Hz: below, nothing new
     assert limit.summary()["aliased_steps"] == 1
 
 
-def test_with_the_passing_limit_the_step_keeps_the_line_below_nyquist(monkeypatch):
-    """``PASSING_LIMIT``: the 4 m/s wheel's step is cut to dt / 4 = 0.5 ms (Nyquist 1000 Hz
-    above 889 Hz), counted as a passing cut, with the run's warning that time.dt is too long
-    for the rotation (naming the passing frequency) and no aliasing; at 0.5 m/s (111 Hz) the
-    step is time.dt. P1 nodes pass at half the frequency: dt / 2."""
-    from fenics_rolling import simulation
-    monkeypatch.setattr(simulation, "PASSING_LIMIT", True)
+def test_with_the_passing_limit_the_step_keeps_the_line_below_nyquist():
+    """``PASSING_LIMIT`` (the default): the 4 m/s wheel's step is cut to dt / 4 = 0.5 ms
+    (Nyquist 1000 Hz above 889 Hz), counted as a passing cut, with a note naming the passing
+    frequency and no aliasing. The travel limit did not cut, so the run is not warned (the
+    advisor would reject it). At 0.5 m/s (111 Hz) the step is time.dt. P1 nodes pass at half
+    the frequency: dt / 2."""
     omega = 4.0 / 0.3
     limit = _limit()
     assert limit(omega, 0.05, 1.0) == pytest.approx(0.5e-3)
     control = limit.summary()
     assert control["passing_limited_steps"] == 1 and control["aliased_steps"] == 0
     assert 0.5 < control["largest_passing_over_nyquist"] <= 1.0
-    assert "too long for the rotation" in limit.warning and "888.9 Hz" in limit.warning
-    assert limit.passing_warning is None
+    assert "888.9 Hz" in limit.passing_note and "250 Hz" in limit.passing_note
+    assert control["passing_note"] == limit.passing_note
+    assert limit.warning is None and limit.warnings() == [] and limit.passing_warning is None
     assert limit(0.5 / 0.3, 0.05, 1.0) == 2e-3
     assert _limit("mesh.degree=1")(omega, 0.05, 1.0) == pytest.approx(1e-3)
 
 
-def test_the_run_warns_where_dt_min_cannot_keep_the_line_out(monkeypatch):
-    """``PASSING_LIMIT`` and time.dt_min = 1 ms: the 889 Hz line cannot be brought below the
-    500 Hz Nyquist frequency of the smallest step; the step is dt_min, the run warns once
-    naming the frequencies, and step_control counts the aliased steps."""
-    from fenics_rolling import simulation
-    monkeypatch.setattr(simulation, "PASSING_LIMIT", True)
+def test_the_run_warns_where_dt_min_cannot_keep_the_line_out():
+    """time.dt_min = 1 ms: the 889 Hz line cannot be brought below the 500 Hz Nyquist
+    frequency of the smallest step; the step is dt_min, the run warns once naming the
+    frequencies (one of the run's warnings), and step_control counts the aliased steps."""
     limit = _limit("time.dt_min=1e-3")
     omega = 4.0 / 0.3
     assert limit(omega, 0.05, 1.0) == pytest.approx(1e-3)
@@ -141,3 +141,66 @@ def test_the_run_warns_where_dt_min_cannot_keep_the_line_out(monkeypatch):
     control = limit.summary()
     assert control["aliased_steps"] == 2 and control["aliasing_warning"] == limit.passing_warning
     assert control["largest_passing_over_nyquist"] == pytest.approx(2 * 889 * 1e-3, rel=1e-3)
+    assert limit.warnings() == [limit.passing_warning]
+
+
+# -- the passing limit keeps F_T's top band free of the aliased line (issue 28) --------------------
+#: The coarse default wheel (P2, 2 cm tread: nodes 1 cm apart) pushed to 4 m/s: its nodes pass
+#: the patch at ~400-420 Hz, above the 250 Hz Nyquist frequency of time.dt = 2 ms.
+FAST_ROLLING = ["time.initial_speed=4", "time.drive_time=0.12"]
+
+
+def _top_band_power(sim, low: float, high: float, skip: float = 0.04) -> float:
+    """Mean-square power (N/m)^2 of F_T in [low, high) Hz over the drive after ``skip`` s (the
+    push's start), detrended by a quadratic, Hann-windowed."""
+    rows = [r for r in sim.rows if r["phase"] == "drive" and r["dt"] > 0]
+    t = np.array([r["t"] for r in rows])
+    y = np.array([r["tangential_force"] for r in rows])
+    dt = rows[-1]["dt"]
+    assert np.allclose(np.diff(t), dt, rtol=1e-6)              # uniform steps
+    keep = t >= t[0] + skip
+    t, y = t[keep], y[keep]
+    y = y - np.polyval(np.polyfit(t - t[0], y, 2), t - t[0])
+    window = np.hanning(len(y))
+    power = 2.0 * np.abs(np.fft.rfft(y * window)) ** 2 / (np.sum(window**2) * len(y))
+    f = np.fft.rfftfreq(len(y), dt)
+    return float(np.sum(power[(f >= low) & (f < high)]))
+
+
+def test_the_passing_limit_keeps_the_aliased_line_out_of_f_t(monkeypatch):
+    """F_T's power above 0.8 of the Nyquist frequency, at the passing limit and at a quarter
+    of its step. The limit cuts time.dt = 2 ms to 1 ms (the 400 Hz line under the 500 Hz
+    Nyquist frequency); at a quarter of it (0.25 ms, ``PASSING_NYQUIST_FRACTION`` 0.25) the
+    same band [400, 500) Hz holds what the scene has there. The limit's run has the same power
+    there, to a factor 1.5 (measured 1.17: the line sits at 0.8-0.84 of its Nyquist frequency,
+    where generalised-alpha's period error is ~10 %). The travel limit alone keeps 2 ms: the
+    line folds into the band below 250 Hz, and its top band [200, 250) Hz has more than twice
+    the quarter run's power there (measured 3.6; on the default 9 mm tread 2.6, the limit's
+    1.56). The band's power is ~1e-3 of F_T's fluctuation: the line is small on this scene,
+    but it is the method's, not the wheel's."""
+    from conftest import simulation
+
+    from fenics_rolling import step_control
+
+    def run(**patch):
+        for name, value in patch.items():
+            monkeypatch.setattr(step_control, name, value)
+        sim = simulation(*FAST_ROLLING)
+        sim.run()
+        monkeypatch.undo()
+        return sim
+
+    limit, quarter = run(), run(PASSING_NYQUIST_FRACTION=0.25)
+    travel = run(PASSING_LIMIT=False)
+    steps = [r["dt"] for r in limit.rows if r["phase"] == "drive" and r["dt"] > 0]
+    assert np.allclose(steps, 1e-3, rtol=1e-9)
+    assert limit.step_limit.summary()["aliased_steps"] == 0 and limit.warnings == []
+    assert quarter.rows[-1]["dt"] == pytest.approx(2.5e-4)
+    assert travel.step_limit.summary()["aliased_steps"] > 0
+    ratio_limit = _top_band_power(limit, 400.0, 500.0) / _top_band_power(quarter, 400.0, 500.0)
+    ratio_travel = (_top_band_power(travel, 200.0, 250.0)
+                    / _top_band_power(quarter, 200.0, 250.0))
+    print(f"F_T's top-band power against the quarter step's: limit {ratio_limit:.3g}, "
+          f"travel only {ratio_travel:.3g}")
+    assert 1.0 / 1.5 < ratio_limit < 1.5
+    assert ratio_travel > 2.0
