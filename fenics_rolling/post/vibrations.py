@@ -335,6 +335,9 @@ def analyse(run: Run, window: tuple[float, float] | None = None, segment: float 
     "resolution", "lines", "signals": {name: {"unit", "rms", "peaks", "spectrum"}}}, each
     spectrum a ``Spectrum``."""
     window = default_window(run) if window is None else window
+    if not window[1] > window[0]:      # a drive that ends with its load ramp
+        raise ValueError(f"an empty window [{window[0]:.6g}, {window[1]:.6g}] s after the "
+                         "load ramp")
     segment = (window[1] - window[0]) / 2.0 if segment is None else segment
     result = {"window": list(window), "segment": segment, "resolution": 1.0 / segment,
               "lines": reference_lines(run, window), "signals": {}}
