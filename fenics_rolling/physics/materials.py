@@ -53,6 +53,17 @@ def kelvin_voigt_stress(E_rate, lmbda, mu, retardation_time):
     return retardation_time * svk_stress(E_rate, lmbda, mu)
 
 
+def cauchy_stress(F: np.ndarray, lmbda: float, mu: float) -> np.ndarray:
+    """St. Venant–Kirchhoff Cauchy stress of deformation gradients F (..., d, d) (Pa).
+
+    E = (F^T F - I)/2, S = ``svk_stress(E)``, sigma = F S F^T / det F (the 3D model's own law;
+    in 2D ``plane_strain_cauchy_stress`` adds sigma_zz).
+    """
+    E = 0.5 * (np.swapaxes(F, -1, -2) @ F - np.eye(F.shape[-1]))
+    S = svk_stress(E, lmbda, mu)
+    return F @ S @ np.swapaxes(F, -1, -2) / np.linalg.det(F)[..., None, None]
+
+
 def plane_strain_cauchy_stress(F: np.ndarray, lmbda: float, mu: float):
     """St. Venant–Kirchhoff Cauchy stress of in-plane deformation gradients F (m, 2, 2) in
     plane strain: in-plane sigma (m, 2, 2) and sigma_zz (m,).

@@ -1,11 +1,13 @@
 """The field output of a run folder, read with numpy and h5py: the wheel's nodes and cells,
-the fields at each output time, the phase of each time, and the von Mises stress per cell.
+the fields at each output time, the phase of each time, and the von Mises stress per cell
+(of a 2D run's triangles; a 3D run's tetrahedra are ``post.stress_3d``'s).
 
 What is read. ``fields.xdmf``, the index of the field parts (``fenics_rolling.field_parts``),
 names for every output time t the HDF5 datasets of the node values of the displacement u, the
 velocity and the contact pressure, and the part's mesh: the reference node coordinates X of the
 quadratic mesh (Triangle_6: three vertices, then the midpoints of the edges (0, 1), (1, 2),
-(2, 0), the VTK order). A run that stopped early (diverged, interrupted, killed) has fewer
+(2, 0), the VTK order; in 3D Tetrahedron_10 or Tetrahedron, their nodes in three coordinates).
+A run that stopped early (diverged, interrupted, killed) has fewer
 times: whatever the index lists is used.
 ``run.json`` gives the material, the bedding level and the model kind; ``timeseries.csv`` the
 phase ("settle" or "drive") of every step (both read through ``fenics_rolling.run_folder``).
@@ -45,8 +47,8 @@ class NothingToDraw(RuntimeError):
 
 @dataclass(frozen=True)
 class State:
-    """The fields at one output time t (s): node displacement u (n, 2) (m), velocity (n, 2)
-    (m/s) and contact pressure p_n (n,) (Pa)."""
+    """The fields at one output time t (s): node displacement u (n, d) (m), velocity (n, d)
+    (m/s) and contact pressure p_n (n,) (Pa); d the mesh's dimension, 2 or 3."""
 
     time: float
     displacement: np.ndarray
@@ -66,8 +68,9 @@ class Source:
 
 @dataclass(frozen=True)
 class Fields:
-    """The field output of a run: reference nodes X (n, 2) (m), Triangle_6 cells (m, 6) (of
-    the first part's mesh), the output times (s, sorted) and where each is (``Source``)."""
+    """The field output of a run: reference nodes X (n, d) (m), cells (m, 6) Triangle_6 (d = 2)
+    or (m, 10) Tetrahedron_10 (d = 3) (of the first part's mesh), the output times (s, sorted)
+    and where each is (``Source``)."""
 
     path: pathlib.Path
     points: np.ndarray
@@ -75,6 +78,13 @@ class Fields:
     times: np.ndarray
     sources: tuple[Source, ...]
     mesh: pathlib.Path | None = None       # the file of points and cells
+    dim: int = 2
+
+    @property
+    def cell_type(self) -> str:
+        """The XDMF name of the cells: Triangle_6, Tetrahedron_10 (or Triangle, Tetrahedron)."""
+        return {(2, 3): "Triangle", (2, 6): "Triangle_6", (3, 4): "Tetrahedron",
+                (3, 10): "Tetrahedron_10"}[(self.dim, self.cells.shape[1])]
 
     def nearest(self, t: float) -> float:
         """The output time closest to ``t``."""
@@ -91,13 +101,14 @@ class Fields:
         own = self.points
         if source.mesh != self.mesh:
             with h5py.File(source.mesh, "r") as h5:
-                own = np.asarray(h5["Mesh/mesh/geometry"], dtype=float)[:, :2]
+                own = np.asarray(h5["Mesh/mesh/geometry"], dtype=float)[:, :self.dim]
         if own.shape != self.points.shape or not np.array_equal(own, self.points):
             from scipy.spatial import cKDTree
 
             where = cKDTree(own).query(self.points)[1]
             u, v, p = u[where], v[where], p.reshape(len(own), -1)[where]
-        return State(float(self.times[i]), u[:, :2], v[:, :2], p.reshape(-1))
+        d = self.dim
+        return State(float(self.times[i]), u[:, :d], v[:, :d], p.reshape(-1))
 
     def _index(self, t: float) -> int:
         if not len(self.times):
@@ -120,6 +131,7 @@ def read_fields(folder: str | os.PathLike) -> Fields:
         raise FileNotFoundError(f"{path}: no field output (was output.fields false?)")
     domain = ET.parse(path).getroot().find("Domain")
     mesh = next(g for g in domain if g.get("GridType") == "Uniform")
+    dim = 3 if mesh.find("Topology").get("TopologyType", "").startswith("Tetrahedron") else 2
     mesh_h5, geometry = _heavy(folder, mesh.find("Geometry/DataItem"))
     entries: dict[float, dict] = {}
     for collection in domain:
@@ -144,12 +156,12 @@ def read_fields(folder: str | os.PathLike) -> Fields:
     times = sorted(t for t, e in entries.items() if len(e["datasets"]) == len(FIELD_NAMES)
                    and set(e["datasets"].values()) <= present[e["h5"]])
     with h5py.File(mesh_h5, "r") as h5:
-        points = np.asarray(h5[geometry], dtype=float)[:, :2]
+        points = np.asarray(h5[geometry], dtype=float)[:, :dim]
         cells = np.asarray(h5[_heavy(folder, mesh.find("Topology/DataItem"))[1]],
                            dtype=np.int64)
     sources = tuple(Source(entries[t]["h5"], entries[t]["datasets"], entries[t]["mesh"])
                     for t in times)
-    return Fields(path, points, cells, np.array(times, dtype=float), sources, mesh_h5)
+    return Fields(path, points, cells, np.array(times, dtype=float), sources, mesh_h5, dim)
 
 
 @dataclass(frozen=True)
