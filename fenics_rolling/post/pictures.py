@@ -231,7 +231,8 @@ def _draw_animation(folder: str, out_dir: str, times: list[float], window_size: 
 
 
 def _draw(function, **kwargs):
-    """``function(**kwargs)`` (JSON in, JSON out), in a fresh Python process if need be.
+    """``function(**kwargs)`` (JSON in, JSON out; a module-level function of this package, also
+    of ``pictures_3d``), in a fresh Python process if need be.
 
     The PyPI VTK wheels are built with the pre-C++11 std::string ABI, Debian's dolfinx with the
     new one, and importing dolfinx leaves Python's dlopen flags at RTLD_GLOBAL: VTK's
@@ -244,9 +245,10 @@ def _draw(function, **kwargs):
     env = dict(os.environ)
     root = str(pathlib.Path(__file__).resolve().parents[2])      # the folder of the package
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [root, env.get("PYTHONPATH")]))
-    code = ("import json, sys; from fenics_rolling.post import pictures; "
-            "print(json.dumps(getattr(pictures, sys.argv[1])(**json.loads(sys.argv[2]))))")
-    child = subprocess.run([sys.executable, "-c", code, function.__name__, json.dumps(kwargs)],
+    code = ("import importlib, json, sys; module = importlib.import_module(sys.argv[1]); "
+            "print(json.dumps(getattr(module, sys.argv[2])(**json.loads(sys.argv[3]))))")
+    child = subprocess.run([sys.executable, "-c", code, function.__module__, function.__name__,
+                            json.dumps(kwargs)],
                            capture_output=True, text=True, env=env)
     if child.returncode != 0:
         raise RuntimeError(f"drawing in a child process failed ({child.returncode}):\n"

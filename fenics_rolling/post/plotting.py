@@ -2,9 +2,10 @@
 
 ``plot_folder(folder)`` reads the run once (``fenics_rolling.run_folder``; a diverged or
 interrupted run plots what it has), writes the figures (``post.figures``: the paper's Figs. 2-4,
-the patch, the energy audit) and, for a 2D run with field output and pyvista, the wheel pictures
-and the drive animation (``post.pictures``) into ``folder/figures``, then ``report.md`` and
-``report.html`` (``post.report``). It is the one module that imports the three.
+the patch, the energy audit) and, for a run with field output and pyvista, the wheel pictures
+into ``folder/figures``: in 2D the wheel and the drive animation (``post.pictures``), in 3D the
+tyre and the footprint (``post.pictures_3d``; no animation); then ``report.md`` and
+``report.html`` (``post.report``). It is the one module that imports them.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import pathlib
 from fenics_rolling import run_folder
 from fenics_rolling.post import figures, report
 from fenics_rolling.post import pictures as wheel
+from fenics_rolling.post import pictures_3d as tyre
 from fenics_rolling.run_folder import Run
 
 
@@ -51,10 +53,13 @@ def plot_folder(folder: str | os.PathLike, exaggeration: float = figures.DEFAULT
     run = load_run(folder)
     drawn = _plot_run(run, exaggeration)
     out, note, shots = run.folder / "figures", "", []
-    if pictures and "lateral_force" in run.series:
-        note = "3D run: no wheel pictures (open fields.xdmf in ParaView)"
-    elif pictures and not (run.folder / "fields.xdmf").exists():
+    if pictures and not (run.folder / "fields.xdmf").exists():
         note = "no fields.xdmf: no wheel pictures"
+    elif pictures and "lateral_force" in run.series:          # a 3D run's time series
+        try:
+            shots = tyre.render_tyre(folder, out)
+        except RuntimeError as err:        # pyvista missing, or no field output times
+            note = f"no tyre pictures: {err}"
     elif pictures:
         try:
             shots = wheel.render_wheel(folder, out) + [wheel.animate_drive(folder, out)]
