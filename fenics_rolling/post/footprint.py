@@ -91,10 +91,11 @@ def triangle_rule(n: int = _RULE_POINTS):
 
 
 def normal_force(points: np.ndarray, displacement: np.ndarray, faces: np.ndarray, level: float,
-                 modulus: float, counted_per: str = "support") -> float:
+                 modulus: float, counted_per: str = "support", rule=None) -> float:
     """The bedding's normal force (N) on the tread ``faces``: the integral of
-    k max(level - y, 0) over the support area each face covers (see the module docstring)."""
-    r, s, w = triangle_rule()
+    k max(level - y, 0) over the support area each face covers (see the module docstring);
+    ``rule``: points (r, s) and weights on the reference triangle (default ``triangle_rule``)."""
+    r, s, w = triangle_rule() if rule is None else rule
     N, dN = triangle_shape(r, s, faces.shape[1])
     x = (np.asarray(points) + np.asarray(displacement))[faces]    # (f, nodes, 3)
     y = np.einsum("qa,fa->fq", N, x[..., 1])
