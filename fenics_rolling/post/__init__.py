@@ -5,6 +5,8 @@
 - ``fields``: the field parts (``fields.xdmf``) read with h5py, the von Mises stress of the
   P2 cells;
 - ``pictures``: the deformed wheel drawn off-screen with pyvista, the drive animation;
+- ``stress_3d``, ``footprint``, ``pictures_3d``: a 3D run's von Mises stress (tetrahedra), its
+  contact footprint (p_n, its integral, the patch's traction and stick), and their pictures;
 - ``report``: ``report.md`` and ``report.html`` with the key numbers;
 - ``compare``: ``fenics-rolling compare DIR ... --out FOLDER``.
 
