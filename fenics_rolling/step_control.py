@@ -96,8 +96,7 @@ class StepLimit:
                 f"{1e3 * speed * dt:.3g} mm a step, more than {1e3 * travel:.3g} mm (one tread "
                 "element, mesh.tread_size, or a quarter of the contact length); the steps are "
                 "cut to time.dt / 2^k from here on (run.json: step_control)")
-            if self.comm.rank == 0:
-                logger.warning(self.warning)
+            self._say(self.warning)
         if k > k_travel:                # cut by the passing limit
             self.passing_steps += 1
             if self.passing_note is None:
@@ -106,9 +105,12 @@ class StepLimit:
                     f"pass the patch at {passing:.4g} Hz ({abs(omega):.3g} rad/s), above the "
                     f"Nyquist frequency {0.5 / dt:.4g} Hz of time.dt = {dt:.3g} s, where the "
                     "line would alias into the spectra (run.json: step_control)")
-                if self.comm.rank == 0:
-                    logger.warning(self.passing_note)
+                self._say(self.passing_note)
         return limit
+
+    def _say(self, message: str) -> None:
+        if self.comm.rank == 0:
+            logger.warning(message)
 
     def _aliasing(self, t: float, omega: float, passing: float, limit: float) -> None:
         """Count, and warn once: the passing line above the Nyquist frequency of the step."""
@@ -121,8 +123,7 @@ class StepLimit:
                 f"({abs(omega):.3g} rad/s), above the Nyquist frequency {0.5 / limit:.4g} Hz "
                 f"of {why} ({limit:.3g} s): the element-passing line aliases into the spectra "
                 "(run.json: step_control)")
-            if self.comm.rank == 0:
-                logger.warning(self.passing_warning)
+            self._say(self.passing_warning)
 
     def summary(self) -> dict:
         return {"limited_steps": self.limited_steps, "smallest_dt": self.smallest,

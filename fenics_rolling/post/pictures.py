@@ -188,6 +188,12 @@ def _wheel_grid(pv, fields: Fields, state: State, info: RunInfo):
     return grid
 
 
+def picture_kinds(body: str):
+    """(scalars, colour map, title, file stem) of the two pictures of ``body`` at a time."""
+    return ((VON_MISES_TITLE, "viridis", "von Mises stress", f"{body}_von_mises"),
+            (PRESSURE_TITLE, "plasma", "bedding pressure", f"{body}_pressure"))
+
+
 def _draw_pictures(folder: str, out_dir: str, times: list[float],
                    window_size: list[int]) -> list[str]:
     """The two PNGs at each of ``times`` (output times); their paths."""
@@ -198,9 +204,7 @@ def _draw_pictures(folder: str, out_dir: str, times: list[float],
         state = fields.at(t)
         grid = _wheel_grid(pv, fields, state, info)
         head = f"t = {state.time:.4f} s, {info.kind} model"
-        for scalars, cmap, what, stem in (
-                (VON_MISES_TITLE, "viridis", "von Mises stress", "wheel_von_mises"),
-                (PRESSURE_TITLE, "plasma", "bedding pressure", "wheel_pressure")):
+        for scalars, cmap, what, stem in picture_kinds("wheel"):
             path = pathlib.Path(out_dir) / f"{stem}_t{state.time:.4f}.png"
             _picture(pv, grid, scalars, cmap, f"{head}: {what}", info.level, window_size, path)
             written.append(str(path))

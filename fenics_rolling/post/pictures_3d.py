@@ -182,9 +182,7 @@ def _draw_pictures_3d(folder: str, out_dir: str, times: list[float],
         state = fields.at(t)
         grid = _tyre_grid(pv, fields, state, info)
         head = f"t = {state.time:.4f} s, {info.kind} model"
-        for scalars, cmap, what, stem in (
-                (VON_MISES_TITLE, "viridis", "von Mises stress", "tyre_von_mises"),
-                (PRESSURE_TITLE, "plasma", "bedding pressure", "tyre_pressure")):
+        for scalars, cmap, what, stem in flat.picture_kinds("tyre"):
             path = pathlib.Path(out_dir) / f"{stem}_t{state.time:.4f}.png"
             _tyre_picture(pv, grid, scalars, cmap, f"{head}: {what}", info.level, window_size,
                           path)
