@@ -44,6 +44,16 @@ def free_problem(overrides):
     return p
 
 
+def completed_run(tmp_path_factory, name: str, overrides: list[str]) -> pathlib.Path:
+    """The folder of a completed ``fenics-rolling run`` of the default scene with
+    ``overrides`` (in process, quiet), in a fresh temporary folder ``name``."""
+    from fenics_rolling.runner import run
+
+    folder = tmp_path_factory.mktemp(name) / "run"
+    assert run(load_scene(None, overrides), str(folder), force=True, progress=False) == 0
+    return folder
+
+
 def simulation(*overrides: str) -> Simulation:
     """A Simulation of the default scene with the coarse mesh and the given overrides."""
     return Simulation.from_scene(load_scene(None, COARSE + list(overrides)), MPI.COMM_WORLD)

@@ -19,6 +19,7 @@ import sys
 import numpy as np
 import pytest
 
+from conftest import completed_run
 from fenics_rolling.post import fields as wheel_fields
 from fenics_rolling.post import pictures
 
@@ -140,12 +141,7 @@ RUN = ["mesh.size=0.02", "mesh.tread_size=0.02", "output.probes=[]", "time.settl
 
 @pytest.fixture(scope="module")
 def run_folder(tmp_path_factory):
-    from fenics_rolling.runner import run
-    from fenics_rolling.scene import load_scene
-
-    folder = tmp_path_factory.mktemp("pictures") / "run"
-    assert run(load_scene(None, RUN), str(folder), force=True, progress=False) == 0
-    return folder
+    return completed_run(tmp_path_factory, "pictures", RUN)
 
 
 def test_read_fields(run_folder):

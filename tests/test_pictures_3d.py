@@ -17,6 +17,7 @@ import sys
 import numpy as np
 import pytest
 
+from conftest import completed_run
 from fenics_rolling.post import fields as wheel_fields
 from fenics_rolling.post import footprint, stress_3d
 
@@ -149,12 +150,7 @@ RUN_3D = ["mesh.dim=3", "mesh.size=0.06", "mesh.tread_size=0.06", "output.probes
 
 @pytest.fixture(scope="module")
 def run_3d(tmp_path_factory):
-    from fenics_rolling.runner import run
-    from fenics_rolling.scene import load_scene
-
-    folder = tmp_path_factory.mktemp("pictures_3d") / "run"
-    assert run(load_scene(None, RUN_3D), str(folder), force=True, progress=False) == 0
-    return folder
+    return completed_run(tmp_path_factory, "pictures_3d", RUN_3D)
 
 
 def _settled(folder):

@@ -12,11 +12,10 @@ import pytest
 from matplotlib.image import imread
 from mpi4py import MPI
 
-from conftest import COARSE
-from fenics_rolling import output, runner
+from conftest import COARSE, completed_run
+from fenics_rolling import output
 from fenics_rolling.cli import main
 from fenics_rolling.post import figures, plotting, vibrations
-from fenics_rolling.scene import load_scene
 
 pytestmark = pytest.mark.skipif(MPI.COMM_WORLD.size > 1, reason="serial: files and figures")
 
@@ -28,12 +27,9 @@ FIGURE_NAMES = ["fig2_rigid_body.png", "fig3_trajectory.png", "fig4_forces.png",
 @pytest.fixture(scope="module")
 def run_folder(tmp_path_factory) -> pathlib.Path:
     """A short driven run on the coarse mesh, with probes and the patch record (~15 s)."""
-    folder = tmp_path_factory.mktemp("plot") / "run"
-    scene = load_scene(None, COARSE + ["output.probes=[[0.0, 0.0], [0.0, 0.02]]",
-                                       "time.settle_time=0.1", "loads.ramp_time=0.04",
-                                       "time.drive_time=0.1", "output.fields=false"])
-    assert runner.run(scene, str(folder), force=True, progress=False) == 0
-    return folder
+    return completed_run(tmp_path_factory, "plot", COARSE + [
+        "output.probes=[[0.0, 0.0], [0.0, 0.02]]", "time.settle_time=0.1",
+        "loads.ramp_time=0.04", "time.drive_time=0.1", "output.fields=false"])
 
 
 def _csv(path: pathlib.Path) -> list[dict]:

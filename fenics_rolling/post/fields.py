@@ -78,7 +78,11 @@ class Fields:
     times: np.ndarray
     sources: tuple[Source, ...]
     mesh: pathlib.Path | None = None       # the file of points and cells
-    dim: int = 2
+
+    @property
+    def dim(self) -> int:
+        """The mesh's dimension, 2 or 3 (the points' coordinates)."""
+        return self.points.shape[1]
 
     @property
     def cell_type(self) -> str:
@@ -161,7 +165,7 @@ def read_fields(folder: str | os.PathLike) -> Fields:
                            dtype=np.int64)
     sources = tuple(Source(entries[t]["h5"], entries[t]["datasets"], entries[t]["mesh"])
                     for t in times)
-    return Fields(path, points, cells, np.array(times, dtype=float), sources, mesh_h5, dim)
+    return Fields(path, points, cells, np.array(times, dtype=float), sources, mesh_h5)
 
 
 @dataclass(frozen=True)

@@ -265,12 +265,23 @@ def render_wheel(folder: str | os.PathLike, out_dir: str | os.PathLike,
                  window_size: tuple[int, int] = (1000, 800)) -> list[pathlib.Path]:
     """PNGs of the deformed wheel at ``times`` (snapped to output times; default
     ``default_times``): ``wheel_von_mises_t<t>.png`` and ``wheel_pressure_t<t>.png`` each."""
+    return render_at_times(_draw_pictures, folder, out_dir, times, window_size)
+
+
+def render_at_times(draw, folder: str | os.PathLike, out_dir: str | os.PathLike,
+                    times: list[float] | None, window_size: tuple[int, int],
+                    dim: int | None = None) -> list[pathlib.Path]:
+    """``draw``'s PNGs (a module-level drawing function: folder, out_dir, times, window_size ->
+    paths, run by ``_draw``) at ``times`` snapped to output times (default
+    ``default_times``); with ``dim``, NothingToDraw for fields of another dimension."""
     _pyvista()
     fields = read_fields(folder)
+    if dim is not None and fields.dim != dim:
+        raise NothingToDraw(f"{fields.path}: not a {dim}D run's fields")
     chosen = default_times(folder, fields) if times is None else sorted(
         {fields.nearest(t) for t in times})
     pathlib.Path(out_dir).mkdir(parents=True, exist_ok=True)
-    written = _draw(_draw_pictures, folder=str(folder), out_dir=str(out_dir), times=chosen,
+    written = _draw(draw, folder=str(folder), out_dir=str(out_dir), times=chosen,
                     window_size=list(window_size))
     return [pathlib.Path(p) for p in written]
 

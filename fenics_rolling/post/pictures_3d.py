@@ -36,8 +36,7 @@ from fenics_rolling import run_folder
 from fenics_rolling.post import footprint as contact_footprint
 from fenics_rolling.post import pictures as flat
 from fenics_rolling.post import stress_3d
-from fenics_rolling.post.fields import (NothingToDraw, RunInfo, State, default_times,
-                                        read_fields, read_run_info)
+from fenics_rolling.post.fields import RunInfo, State, read_fields, read_run_info
 from fenics_rolling.post.footprint import Footprint
 
 VON_MISES_TITLE = flat.VON_MISES_TITLE
@@ -199,13 +198,4 @@ def render_tyre(folder: str | os.PathLike, out_dir: str | os.PathLike,
                 window_size: tuple[int, int] = (1000, 800)) -> list[pathlib.Path]:
     """PNGs of a 3D run at ``times`` (snapped to output times; default ``default_times``):
     ``tyre_von_mises_t<t>.png``, ``tyre_pressure_t<t>.png`` and ``footprint_t<t>.png`` each."""
-    flat._pyvista()
-    fields = read_fields(folder)
-    if fields.dim != 3:
-        raise NothingToDraw(f"{fields.path}: not a 3D run's fields (post.pictures draws 2D)")
-    chosen = default_times(folder, fields) if times is None else sorted(
-        {fields.nearest(t) for t in times})
-    pathlib.Path(out_dir).mkdir(parents=True, exist_ok=True)
-    written = flat._draw(_draw_pictures_3d, folder=str(folder), out_dir=str(out_dir),
-                         times=chosen, window_size=list(window_size))
-    return [pathlib.Path(p) for p in written]
+    return flat.render_at_times(_draw_pictures_3d, folder, out_dir, times, window_size, dim=3)
