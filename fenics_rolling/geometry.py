@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 
 import gmsh
+import numpy as np
 from mpi4py import MPI
 
 from fenics_rolling import compat
@@ -158,7 +159,8 @@ def add_wheel_2d(model, centre, outer_radius, hub_radius, size, order, tread_siz
     model.mesh.setOrder(order)
 
 
-def add_wheel_3d(model, centre, outer_radius, hub_radius, width, size, order, tread_size=None):
+def add_wheel_3d(model, centre, outer_radius, hub_radius, width, size, order, tread_size=None,
+                 mirrored: bool = False):
     """Add the 3D tyre with its physical groups to a gmsh model and mesh it (tetrahedra).
 
     The tyre is the 2D annulus of ``add_wheel_2d`` in the x-y plane extruded along the axle, z,
@@ -166,17 +168,22 @@ def add_wheel_3d(model, centre, outer_radius, hub_radius, width, size, order, tr
     the lateral direction. Groups: volume ``WHEEL``; surfaces ``HUB`` (the inner cylinder,
     which carries the axle loads), ``TREAD`` (the outer cylinder, in contact) and ``SIDES``
     (the two flat faces, free). Args as ``add_wheel_2d``, with ``width`` (m) the tyre's width.
+    ``mirrored``: mesh the half z >= 0 and reflect it (``mirror_mesh``), so that the mesh is
+    symmetric about the mid-plane z = 0.
     """
     cx, cy = centre
     model.add("wheel3d")
-    outer = model.occ.addCylinder(cx, cy, -0.5 * width, 0.0, 0.0, width, outer_radius)
-    inner = model.occ.addCylinder(cx, cy, -0.5 * width, 0.0, 0.0, width, hub_radius)
+    z0, length = (0.0, 0.5 * width) if mirrored else (-0.5 * width, width)
+    outer = model.occ.addCylinder(cx, cy, z0, 0.0, 0.0, length, outer_radius)
+    inner = model.occ.addCylinder(cx, cy, z0, 0.0, 0.0, length, hub_radius)
     tyre, _ = model.occ.cut([(3, outer)], [(3, inner)])
     model.occ.synchronize()
     volume = tyre[0][1]
     groups = {HUB: [], TREAD: [], SIDES: []}
     for dim, tag in model.getBoundary([(3, volume)], oriented=False):
         x0, y0, z0, x1, y1, z1 = model.getBoundingBox(dim, tag)
+        if z1 - z0 < 1e-3 * width and mirrored and abs(z1) < 1e-3 * width:
+            continue                        # the mid-plane: inside the mirrored tyre
         if z1 - z0 < 1e-3 * width:          # gmsh pads bounding boxes by ~1e-7
             groups[SIDES].append(tag)
         else:
@@ -192,15 +199,65 @@ def add_wheel_3d(model, centre, outer_radius, hub_radius, width, size, order, tr
                          0.5 * (outer_radius - hub_radius))
     model.mesh.generate(3)
     model.mesh.setOrder(order)
+    if mirrored:
+        mirror_mesh(model, width)
+
+
+#: gmsh's node order of a tetrahedron (4 or 10 nodes) and a triangle (3 or 6) with two
+#: vertices swapped (1 and 2, and their edges' nodes): a reflected cell keeps its orientation
+_SWAPPED = {4: [0, 2, 1, 3], 11: [0, 2, 1, 3, 6, 5, 4, 7, 9, 8], 2: [0, 2, 1],
+            9: [0, 2, 1, 5, 4, 3]}
+
+
+def mirror_mesh(model, width: float) -> None:
+    """Replace the meshed half tyre z >= 0 of ``model`` by the whole tyre: the half and its
+    reflection z -> -z, sharing the mid-plane's nodes, as discrete entities with the same
+    physical groups (the mid-plane's faces dropped). Node tags are 1..N, as the dolfinx gmsh
+    reader expects."""
+    tags, coords, _ = model.mesh.getNodes()
+    order = np.argsort(tags)
+    tags, xyz = np.asarray(tags)[order], np.asarray(coords).reshape(-1, 3)[order]
+    number = {int(t): i + 1 for i, t in enumerate(tags)}
+    off = np.abs(xyz[:, 2]) > 1e-9 * width           # not on the mid-plane: reflected
+    image = np.arange(1, len(tags) + 1)
+    image[off] = len(tags) + 1 + np.arange(int(off.sum()))
+    reflected = xyz[off] * np.array([1.0, 1.0, -1.0])
+    cells = {}
+    for dim, group in [(3, WHEEL), (2, HUB), (2, TREAD), (2, SIDES)]:
+        parts = []
+        for entity in model.getEntitiesForPhysicalGroup(dim, group):
+            types, _, nodes = model.mesh.getElements(dim, entity)
+            for kind, conn in zip(types, nodes):
+                local = np.array([number[int(t)] for t in conn]).reshape(
+                    -1, len(_SWAPPED[kind]))
+                parts.append((kind, local, image[local - 1][:, _SWAPPED[kind]]))
+        cells[(dim, group)] = parts
+    name = model.getPhysicalName(3, WHEEL)
+    model.remove()
+    model.add("wheel3d_mirrored")
+    model.addDiscreteEntity(3, 1)
+    model.mesh.addNodes(3, 1, list(range(1, len(tags) + len(reflected) + 1)),
+                        np.vstack([xyz, reflected]).ravel().tolist())
+    element = 1
+    for (dim, group), parts in cells.items():
+        entity = 1 if dim == 3 else model.addDiscreteEntity(2)
+        for kind, half, other in parts:
+            both = np.vstack([half, other])
+            model.mesh.addElementsByType(entity, kind,
+                                         list(range(element, element + len(both))),
+                                         both.ravel().tolist())
+            element += len(both)
+        model.addPhysicalGroup(dim, [entity], group)
+    model.setPhysicalName(3, WHEEL, name)
 
 
 def build_wheel_3d(comm: MPI.Comm, centre, outer_radius: float, hub_radius: float,
                    width: float, size: float, order: int,
-                   tread_size: float | None = None) -> WheelMesh:
+                   tread_size: float | None = None, mirrored: bool = False) -> WheelMesh:
     """Mesh the 3D tyre (``add_wheel_3d``) on rank 0 and distribute it over ``comm``."""
     return _distribute(comm, lambda model: add_wheel_3d(
-        model, centre, outer_radius, hub_radius, width, size, order, tread_size), 3, centre,
-        outer_radius, hub_radius)
+        model, centre, outer_radius, hub_radius, width, size, order, tread_size, mirrored), 3,
+        centre, outer_radius, hub_radius)
 
 
 def build_wheel_2d(comm: MPI.Comm, centre, outer_radius: float, hub_radius: float,

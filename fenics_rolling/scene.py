@@ -138,6 +138,13 @@ class Scene:
         if mesh.dim == 2 and loads.lateral_force != 0.0:
             fail("loads.lateral_force", loads.lateral_force,
                  "must be 0 in 2D (mesh.dim = 2); set mesh.dim = 3")
+        for key in ("slip_angle", "camber"):
+            if getattr(self.steady, key) != 0.0 and (mesh.dim == 2 or self.model.sides != "free"):
+                fail(f"steady.{key}", getattr(self.steady, key),
+                     "must be 0 in 2D and with model.sides = 'plane-strain' (the tyre cannot "
+                     "move sideways); set mesh.dim = 3 and model.sides = 'free'")
+        if mesh.dim == 2 and mesh.mirrored:
+            fail("mesh.mirrored", mesh.mirrored, "must be false in 2D (mesh.dim = 2)")
         if mesh.dim == 2 and self.model.sides != "free":
             fail("model.sides", self.model.sides,
                  "must be 'free' in 2D (mesh.dim = 2), which is plane strain already")

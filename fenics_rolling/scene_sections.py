@@ -10,6 +10,7 @@ declarations (``fenics-rolling keys``, docs/keys.md).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from fenics_rolling.physics import friction as friction_laws
@@ -83,6 +84,8 @@ class Mesh(Section):
         patch_distance: the fine zone's reach from the lowest tread point (m); beyond it the
             size grows to tread_size at a rate 0.3. "auto": ``PATCH_REACH`` times the larger of
             the Winkler and the Hertz half-widths of the static contact.
+        mirrored: 3D only: mesh the half z >= 0 and reflect it, so that the mesh is symmetric
+            about the mid-plane (``geometry.mirror_mesh``: no lateral force from the mesh).
     """
 
     size: float = quantity("m", gt=0.0)
@@ -91,6 +94,7 @@ class Mesh(Section):
     tread_size: float = quantity("m", gt=0.0, auto=True)
     patch_size: float | str = quantity("m", gt=0.0, none=True)
     patch_distance: float | str = quantity("m", gt=0.0, auto=True)
+    mirrored: bool = flag()
 
     def __post_init__(self) -> None:
         # the sizes and their relation before degree and dim: the order errors are reported in
@@ -384,6 +388,11 @@ class Steady(Section):
         slip_ratio: (v - omega h)/max(|v|, |omega h|), h the centre's height above the bedding,
             as the time series defines it (-), in (-1, 1), or "none".
         moment: The axle moment (N m/m), any finite value; the slip is an output. Or "none".
+        slip_angle: 3D only: the angle alpha (rad) of the axle's velocity to the wheel's
+            heading, v (cos alpha e_x + sin alpha e_z), in (-pi/2, pi/2); > 0 moves the centre
+            toward +z (``steady.forms``).
+        camber: 3D only: the wheel's tilt gamma (rad) about its heading, the top toward +z, in
+            (-pi/2, pi/2): the support's normal (0, cos gamma, -sin gamma) (``steady.ground``).
         modes: How many eigenpairs ``stability`` computes at least (-), >= 1.
         max_frequency: The band that the stability verdict covers (Hz), > 0 and <= 1e5: every
             eigenvalue lambda with Re lambda >= 0 and |Im lambda| / (2 pi) up to it
@@ -402,6 +411,8 @@ class Steady(Section):
     angular_velocity: float | str = quantity("rad/s", none=True)
     slip_ratio: float | str = quantity("-", gt=-1.0, lt=1.0, none=True)
     moment: float | str = quantity("N m/m", none=True)
+    slip_angle: float = quantity("rad", gt=-0.5 * math.pi, lt=0.5 * math.pi)
+    camber: float = quantity("rad", gt=-0.5 * math.pi, lt=0.5 * math.pi)
     modes: int = integer("-", ge=1)
     max_frequency: float = quantity("Hz", gt=0.0, le=1e5)
     continuation_steps: int = integer("-", ge=1)

@@ -47,6 +47,8 @@ def fmt(value: object) -> str:
     """Format an offending value for a message (``repr``; tuples shown as TOML-like lists)."""
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(fmt(item) for item in value) + "]"
+    if isinstance(value, bool):
+        return "true" if value else "false"     # as the scene file writes it
     if isinstance(value, float):
         return repr(float(value))        # numpy 2's repr of its scalars names the type
     return repr(value)

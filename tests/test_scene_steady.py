@@ -80,7 +80,7 @@ def test_none_at_all_is_refused() -> None:
     ("steady.max_frequency=none", "steady.max_frequency = 'none': must be a number"),
     ("steady.continuation_steps=0", "steady.continuation_steps = 0: must be >= 1"),
     ("steady.moment=fast", "steady.moment = 'fast': must be 'none' or a number"),
-    ("steady.angular_velocity=true", "steady.angular_velocity = True: must be a number"),
+    ("steady.angular_velocity=true", "steady.angular_velocity = true: must be a number"),
     ("steady.moment=inf", "steady.moment = inf: must be a finite number"),
     ("steady.speed=none", "steady.speed = 'none': must be a number"),
     ("steady.speed=nan", "steady.speed = nan: must be a finite number"),

@@ -27,7 +27,7 @@ def build_wheel(scene, comm: MPI.Comm) -> geometry.WheelMesh:
         if me.dim == 3:
             return geometry.build_wheel_3d(comm, scene.reference_centre, w.outer_radius,
                                            w.hub_radius, w.width, me.size, me.degree,
-                                           me.tread_size)
+                                           me.tread_size, me.mirrored)
         patch = (geometry.Patch(me.patch_size, me.patch_distance, PATCH_GROWTH) if me.patch
                  else None)
         return geometry.build_wheel_2d(comm, scene.reference_centre, w.outer_radius,

@@ -13,7 +13,10 @@ steady.max_frequency),
 error bar, ``steady.mode_errors``; the leading eigenvalue; the neutral modes,
 ``stability.rigid_shares``; the band covered) and ``modes.xdmf`` (the displacement part
 of each mode, real and imaginary, one "time" per mode). Exit statuses as for ``run``: 2 bad
-input (a folder that is not empty without --force, a 3D scene), 3 no steady state.
+input (a folder that is not empty without --force, a 3D scene for ``stability``), 3 no steady
+state. In 3D (``steady`` only) contact.csv adds p_tz, slip_z and z, steady.json the lateral
+force, the moments about the contact centre and the hub's multipliers (``steady.measures``),
+and footprint.png draws the patch (``post.steady_footprint``).
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ from fenics_rolling.scene import scene_to_dict
 
 #: contact.csv's columns: each tread facet in contact by its means (``SteadySolver.contact_rows``)
 CONTACT_COLUMNS = ("x", "y", "p_n", "p_t", "slip", "stick")
+#: and in 3D (p_t and slip along x, then along z, and the facet's z)
+CONTACT_COLUMNS_3D = CONTACT_COLUMNS + ("p_tz", "slip_z", "z")
 
 
 def _say(comm, message: str, stream=None) -> None:
@@ -47,11 +52,15 @@ def _write_json(folder: pathlib.Path, name: str, data: dict, comm) -> None:
         (folder / name).write_text(json.dumps(data, indent=2) + "\n")
 
 
+def _columns(solver) -> tuple:
+    return CONTACT_COLUMNS_3D if solver.problem.gdim == 3 else CONTACT_COLUMNS
+
+
 def _contact_rows(solver) -> list[dict]:
     rows = solver.contact_rows()
     if rows is None:
         return []
-    return [dict(zip(CONTACT_COLUMNS, (*r[:5], int(r[5])))) for r in rows]
+    return [dict(zip(_columns(solver), (*r[:5], int(r[5]), *r[6:]))) for r in rows]
 
 
 def _stick_zone(rows: list[dict]) -> dict:
@@ -83,9 +92,10 @@ def _solve(scene, out, force, progress, comm, command):
     except run_folder.FolderError as err:
         _say(comm, f"fenics-rolling: {err}", sys.stderr)
         return None, None, None, EXIT_BAD_INPUT
-    if scene.mesh.dim != 2:
+    if scene.mesh.dim != 2 and command == "stability":
         _say(comm, f"fenics-rolling: scene error: mesh.dim = {scene.mesh.dim}: {command} is "
-                   "2D only (plane strain); set mesh.dim = 2", sys.stderr)
+                   "2D only (plane strain; fenics-rolling steady solves the 3D state); set "
+                   "mesh.dim = 2", sys.stderr)
         return folder, None, None, EXIT_BAD_INPUT
     if scene.friction.law in EXACT:
         _say(comm, f"fenics-rolling: scene error: friction.law = '{scene.friction.law}': "
@@ -128,15 +138,20 @@ def _solve(scene, out, force, progress, comm, command):
     given = scene.loads.axle_force
     summary["scene_axle_force"] = given
     if abs(given + summary["tangential_force"]) > 1e-3 * solver.problem.force_scale:
+        unit = "N" if scene.mesh.dim == 3 else "N/m"
         summary["note"] = (f"a steady state needs loads.axle_force = {summary['axle_force']:.6g}"
-                           f" N/m (= -F_T); with the scene's {given:.6g} the wheel accelerates "
+                           f" {unit} (= -F_T); with the scene's {given:.6g} the wheel accelerates "
                            f"at {(given + summary['tangential_force']) / solver.problem.wheel_mass:.4g}"
                            " m/s^2")
     summary["timings"] = {"setup": setup, "solve": time.perf_counter() - started - setup}
     meta.update(summary)
     _write_json(folder, "steady.json", meta, comm)
     if comm.rank == 0:
-        run_folder.write_csv(folder / "contact.csv", rows, CONTACT_COLUMNS)
+        run_folder.write_csv(folder / "contact.csv", rows, _columns(solver))
+        if solver.problem.gdim == 3:
+            from fenics_rolling.post import steady_footprint
+
+            steady_footprint.draw(rows, folder / "footprint.png", _footprint_title(summary))
     p = solver.problem
     p.update_pressure()
     with compat.open_xdmf(comm, str(folder / "steady.xdmf")) as xdmf:
@@ -148,13 +163,30 @@ def _solve(scene, out, force, progress, comm, command):
                    f"{summary['angular_velocity']:.6g} rad/s: slip ratio "
                    f"{summary['slip_ratio']:.4e}, M = {summary['moment']:.6g}, F_T = "
                    f"{summary['tangential_force']:.6g}, F_N = {summary['normal_force']:.6g}"
-                   f" ({summary['newton_iterations']} Newton iterations, "
+                   f"{_lateral_line(summary)} ({summary['newton_iterations']} Newton iterations, "
                    f"{summary['timings']['solve']:.1f} s); results in {folder}/")
         if "note" in summary:
             _say(comm, f"fenics-rolling: note: {summary['note']}")
     if "warning" in summary:
         _say(comm, f"fenics-rolling: warning: {summary['warning']}", sys.stderr)
     return folder, solver, meta, 0
+
+
+def _lateral_line(summary: dict) -> str:
+    """3D: the slip angle, the camber, ISO's F_y (minus the lateral force along t) and M_z,
+    and M_x."""
+    if "lateral_force" not in summary:
+        return ""
+    return (f", slip angle {summary['slip_angle']:.4g} rad, camber {summary['camber']:.4g} rad:"
+            f" F_y = {-summary['lateral_force']:.6g}"
+            f", M_z = {summary['aligning_moment']:.4g}, M_x = "
+            f"{summary['overturning_moment']:.4g} (ISO axes)")
+
+
+def _footprint_title(summary: dict) -> str:
+    return (f"steady footprint: v = {summary['speed']:.3g} m/s, slip angle "
+            f"{summary['slip_angle']:.4g} rad, slip ratio {summary['slip_ratio']:.3e}; "
+            f"F_z = {summary['normal_force']:.4g} N, F_y = {-summary['lateral_force']:.4g} N")
 
 
 def steady(scene, out: str, *, force: bool = False, progress: bool = True,

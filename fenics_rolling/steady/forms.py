@@ -35,6 +35,13 @@ deformation). With w = (-Y_2, Y_1) and the derivative along the rotation D f = (
   grew at Re lambda = +0.036 1/s, the spinning annulus' Bryan factor moved by 1 %), and the
   stability verdict would inherit that.
 
+In 3D (x_1 the heading, x_2 up, x_3 the axle) the same with w = e_3 x Y = (-Y_2, Y_1, 0), the
+centrifugal term on Y_perp = (Y_1, Y_2, 0) (Y_3 would be a spurious axial body force), the
+slip the vector (V_1, V_3) and the axle moving at v (cos alpha e_1 + sin alpha e_3): the slip
+angle alpha (> 0: the centre moves toward +x_3; the support passes at minus that), a
+``fem.Constant`` like Omega and v. The hub is held in yaw and camber by two dead moments and
+sideways by a lateral force, the multipliers of ``steady.gauges``.
+
 Steady rolling is u_t = u_tt = 0: then only the centrifugal term and D are new. The time
 derivatives are kept (as Functions that are zero in the steady state) so that the same residual
 differentiates into the matrices of the linearised motion: K = dR/du, C = dR/du_t, M = dR/du_tt
@@ -48,7 +55,10 @@ import ufl
 from dolfinx import fem
 
 from fenics_rolling import compat
+from fenics_rolling.scalar_set import ScalarSet
 from fenics_rolling.physics import contact, forms, kinematics, loads, materials
+from fenics_rolling.steady import gauges
+from fenics_rolling.steady.ground import GroundAxes
 
 
 #: Factor on the streamline upwinding along the tread (0: Galerkin).
@@ -87,6 +97,14 @@ class SteadyForms:
         self.x_tt = fem.Function(self.W)     # (u_tt, -)
         self.omega = fem.Constant(msh, np.float64(0.0))   # counter-clockwise (y up)
         self.speed = fem.Constant(msh, np.float64(0.0))
+        self.slip_angle = fem.Constant(msh, np.float64(0.0))   # 3D
+        self.camber = fem.Constant(msh, np.float64(0.0))       # 3D (``steady.ground``)
+        #: the support's axes (3D), None in 2D (the wheel's own)
+        self.axes = GroundAxes(self.camber) if gdim == 3 else None
+        #: whether the wheel can move sideways (3D, free sides): five multipliers, else two
+        self.sideways = gauges.free_sideways(gdim, problem.scene.model.sides)
+        #: the dead hub moments about e_1 and e_2 (3D, free sides: ``steady.gauges``)
+        self.hub_moments = [fem.Constant(msh, np.float64(0.0)) for _ in range(2)]
         u, z = ufl.split(self.x)
         ut, _ = ufl.split(self.x_t)
         utt, _ = ufl.split(self.x_tt)
@@ -98,7 +116,12 @@ class SteadyForms:
         D = lambda f: ufl.grad(f) * w  # noqa: E731
         Om, rho = self.omega, c.density
         e1 = ufl.unit_vector(0, gdim)
-        self.u, self.velocity = u, self.speed * e1 + ut + Om * (w + D(u))
+        heading = e1
+        if gdim == 3:
+            heading = ufl.cos(self.slip_angle) * e1 + ufl.sin(self.slip_angle) * \
+                ufl.unit_vector(2, 3)
+        self.u, self.velocity = u, self.speed * heading + ut + Om * (w + D(u))
+        Y_perp = ufl.as_vector((Y[0], Y[1]) + (0.0,) * (gdim - 2))
         #: the generator of the relabelling F w = w + D u (the wheel turning in place, its
         #: deformation fixed in the frame: a symmetry of the steady problem at any Omega, 0
         #: included) and the velocity it carries at Omega
@@ -109,7 +132,8 @@ class SteadyForms:
         def inertia(density, measure):
             return density * (ufl.inner(utt, du)
                               + Om * (ufl.inner(D(ut), du) - ufl.inner(ut, D(du)))
-                              - Om**2 * ufl.inner(D(u), D(du)) - Om**2 * ufl.inner(Y, du)) * measure
+                              - Om**2 * ufl.inner(D(u), D(du))
+                              - Om**2 * ufl.inner(Y_perp, du)) * measure
 
         F = kinematics.deformation_gradient(u)
         E_rate = ufl.sym(F.T * (ufl.grad(ut) + Om * (A + ufl.grad(z))))
@@ -118,8 +142,22 @@ class SteadyForms:
         self.strain_rate = E_rate
         young = fem.Constant(msh, np.float64(problem.scene.material.young_modulus))
         _, hub = problem.boundary_terms(u, self.velocity, du)
-        self.traction = traction = forms.contact_traction(
-            X, u, self.velocity, c.level, c.modulus, problem.law, problem.support_factor(u))
+        if self.axes is None:
+            traction = forms.contact_traction(X, u, self.velocity, c.level, c.modulus,
+                                              problem.law, problem.support_factor(u))
+            #: the bedding's traction and the velocity in the support's axes (the measures')
+            self.ground_traction, self.ground_velocity = traction, self.velocity
+            friction = ufl.as_vector((traction[0], 0.0))
+            tilt = 0
+        else:
+            self.ground_traction = self.axes.traction(problem, X, u, self.velocity)
+            self.ground_velocity = self.axes.to_ground(self.velocity)
+            traction = self.axes.to_wheel(self.ground_traction)
+            g = self.ground_traction
+            friction = self.axes.to_wheel(ufl.as_vector((g[0], 0.0, g[2])))
+            tilt = self.axes.load_tilt(problem, du)
+        #: the bedding's traction on the tread in the wheel's axes (the residual's)
+        self.traction = traction
         # streamline upwinding along the tread: the test function shifted upstream by half an
         # element's transit time, tau = h / (2 |Omega| R)
         self.upwind = fem.Constant(msh, np.float64(UPWIND))
@@ -130,34 +168,53 @@ class SteadyForms:
         N = ufl.FacetNormal(msh)
         S = materials.svk_stress(kinematics.green_strain(u), c.lame_lambda, c.lame_mu)
         # the tread's boundary equation P N - t = 0 (P N: the bulk's traction per reference
-        # length, elastic and viscous), or the friction's part -t_x alone
+        # length, elastic and viscous), or the friction's part -t_x alone (in 3D the part in
+        # the support's plane)
         boundary = (F * (S + self.viscous_stress) * N - traction if consistent
-                    else -ufl.as_vector((traction[0],) + (0.0,) * (gdim - 1)))
+                    else -friction)
         bedding = (-ufl.inner(traction, du) + tau * Om * ufl.inner(boundary, D(du))) * m.ds_tread
         # its power on the particle velocity V (D V from Z: D V = Omega (D w + D Z))
-        self.upwind_power = tau * Om * Om * ufl.inner(boundary, -Y + D(z)) * m.ds_tread
+        self.upwind_power = tau * Om * Om * ufl.inner(boundary, -Y_perp + D(z)) * m.ds_tread
+        # the dead hub moments M_k (e_k x Y) / J_k about e_1 and e_2 (``steady.gauges``)
+        self.hub_moment_tractions = []
+        if gdim == 3:       # (zero with plane-strain sides: one compiled residual for both)
+            arms = [ufl.cross(ufl.unit_vector(k, 3), Y) for k in range(2)]
+            J = ScalarSet(msh, {k: ufl.inner(a, a) * ds_hub for k, a in enumerate(arms)},
+                          msh.comm).evaluate()
+            for k, (M, arm) in enumerate(zip(self.hub_moments, arms)):
+                self.hub_moment_tractions.append(arm / J[k])
+                hub = hub + M * ufl.inner(-arm / J[k], du) * ds_hub
         self.residual = (inertia(rho, dx) + inertia(c.line_mass, ds_hub)
                          + forms.delta_W_int(u, du, c.lame_lambda, c.lame_mu, dx)
                          + ufl.inner(F * self.viscous_stress, ufl.grad(du)) * dx
                          + forms.delta_W_grav(rho, problem.loads.gravity, du, dx, c.line_mass,
                                               ds_hub)
-                         + bedding + hub
+                         + bedding + hub + tilt
                          + young * ufl.inner(z - D(u), dz) * dx)
         trial = ufl.TrialFunction(self.W)
         self.jacobian = ufl.derivative(self.residual, self.x, trial)
-        # the residual's derivatives with respect to the two axle unknowns F_Z and M
-        self.d_axle_force = -ufl.inner(e1, du) / c.hub_length * ds_hub
-        self.d_moment = -ufl.inner(loads.moment_traction(N, u, c.hub_area), du) * ds_hub
+        # the residual's derivatives with respect to the axle unknowns (``steady.gauges``)
+        self.load_derivatives = [-ufl.inner(e1, du) / c.hub_length * ds_hub,
+                                 -ufl.inner(loads.moment_traction(N, u, c.hub_area), du) * ds_hub]
+        if self.sideways:
+            self.load_derivatives += [-du[2] / c.hub_length * ds_hub] + [
+                -ufl.inner(t, du) * ds_hub for t in self.hub_moment_tractions]
 
     def patch_form(self, Q):
-        """Per tread facet (a cell-wise constant test function of the 6-vector space Q): its
-        length and the integrals of p_n, p_t, the slip s and the position (x, y) over it, with
-        the residual's quadrature, for the facet means of the contact patch."""
+        """Per tread facet (a cell-wise constant test function of the vector space Q, 6
+        components in 2D, 9 in 3D): its length (area) and the integrals of p_n, p_t, the slip s
+        and the position (x, y) over it, in 3D then p_tz, s_z and z, with the residual's
+        quadrature, for the facet means of the contact patch."""
         p, m = self.problem, self.problem.measures
         X = ufl.SpatialCoordinate(p.msh)
-        traction = self.traction
+        traction, velocity = self.ground_traction, self.ground_velocity
         x = X + self.u
-        values = ufl.as_vector((1.0, traction[1], traction[0], self.velocity[0], x[0], x[1]))
+        if self.gdim == 3:
+            x = self.axes.to_ground(x)
+        values = (1.0, traction[1], traction[0], velocity[0], x[0], x[1])
+        if self.gdim == 3:
+            values += (traction[2], velocity[2], x[2])
+        values = ufl.as_vector(values)
         return ufl.inner(values, ufl.TestFunction(Q)) * m.ds_tread
 
     def damping_form(self):
@@ -177,27 +234,41 @@ class SteadyForms:
         with the exact particle velocity V."""
         p, m, c = self.problem, self.problem.measures, self.problem.params
         X = ufl.SpatialCoordinate(p.msh)
-        traction = self.traction
+        # the bedding's traction and the velocity in the support's axes (3D: e_1, n, t)
+        traction, velocity = self.ground_traction, self.ground_velocity
         S = materials.svk_stress(kinematics.green_strain(self.u), c.lame_lambda, c.lame_mu)
-        y = X[1] + self.u[1]
-        slip = self.velocity[0]
+        x = X + self.u
+        y = x[1] if self.gdim == 2 else self.axes.height(x)
+        slip = velocity[0]
         hub = loads.hub_traction(ufl.FacetNormal(p.msh), self.u, c.hub_length, c.hub_area,
                                  p.loads)
-        x = X + self.u
         rho = c.density
-        return {"momentum_x": rho * self.velocity[0] * m.dx,
+        lateral = {}
+        if self.gdim == 3:
+            # the lateral force (along t) and the moments about the contact centre C (the
+            # wheel's mid-plane on the support below the centre) of the bedding's traction:
+            # about e_1 (overturning) and n (self-aligning)
+            a = self.axes
+            centre = ufl.as_vector((c.centre[0], c.level / a.n[1], 0.0))
+            M_C = ufl.cross(x - centre, self.traction)
+            lateral = {"lateral_force": traction[2] * m.ds_tread,
+                       "overturning_moment": M_C[0] * m.ds_tread,
+                       "aligning_moment": ufl.dot(M_C, a.n) * m.ds_tread,
+                       "momentum_z": rho * ufl.dot(self.velocity, a.t) * m.dx}
+        return {**lateral, "momentum_x": rho * self.velocity[0] * m.dx,
                 "momentum_y": rho * self.velocity[1] * m.dx,
                 "angular_momentum": rho * kinematics.cross_2d(x, self.velocity) * m.dx,
                 "upwind_power": self.upwind_power,
                 "axle_power": ufl.inner(hub, self.velocity) * m.ds_hub,
                 "viscous_power": ufl.inner(self.viscous_stress, self.strain_rate) * m.dx,
                 "elastic_power": ufl.inner(S, self.strain_rate) * m.dx,
-                "friction_power": forms.friction_power(traction, self.velocity) * m.ds_tread,
-                "bedding_power": traction[1] * self.velocity[1] * m.ds_tread,
+                "friction_power": forms.friction_power(traction, velocity) * m.ds_tread,
+                "bedding_power": traction[1] * velocity[1] * m.ds_tread,
                 "normal_force": traction[1] * m.ds_tread,
                 "tangential_force": traction[0] * m.ds_tread,
                 "pressure_slip": traction[1] * slip * m.ds_tread,
                 "contact_length": contact.in_contact(y, c.level) * m.ds_tread,
                 "stick_length": p.law.sticking(contact.bedding_pressure(y, c.level, c.modulus),
-                                               slip, stick_velocity=c.stick_velocity)
+                                               forms.slip_velocity(velocity),
+                                               stick_velocity=c.stick_velocity)
                 * m.ds_tread}

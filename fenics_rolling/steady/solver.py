@@ -41,11 +41,12 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from fenics_rolling import compat, geometry
-from fenics_rolling.physics.contact import rigid_winkler_half_width, stick_velocity
+from fenics_rolling.physics.contact import rigid_winkler_half_width
 from fenics_rolling.physics.friction import EXACT
 from fenics_rolling.scalar_set import ScalarSet
-from fenics_rolling.steady import search
+from fenics_rolling.steady import measures, search
 from fenics_rolling.steady.forms import SteadyForms
+from fenics_rolling.steady.gauges import Gauges
 
 #: Load factors of the static solve that starts every continuation (Omega = v = 0), where the
 #: full load from a rigid cylinder's sink fails (5 Newton iterations on the default wheel).
@@ -77,8 +78,6 @@ class SteadySolver:
         self.search = ""       # what the search for Omega looks for, in the progress lines
         self._said = time.perf_counter()
 
-        if scene.mesh.dim != 2:
-            raise ValueError("mesh.dim = 3: the steady solver is 2D only (plane strain)")
         if scene.friction.law in EXACT:
             raise ValueError(f"friction.law = {scene.friction.law!r}: the steady solver needs a "
                              "law of the slip velocity alone")
@@ -90,11 +89,12 @@ class SteadySolver:
         self.forms = f = SteadyForms(p, consistent)
         self._residual = compat.create_form(f.residual)
         self.jacobian_form = compat.create_form(f.jacobian)
-        self._d_moment = compat.create_form(f.d_moment)
+        #: the residual's derivatives with respect to the multipliers (``steady.gauges``)
+        self._load_forms = [compat.create_form(d) for d in f.load_derivatives]
         self.A = compat.create_matrix(self.jacobian_form)
         self.b = compat.assemble_vector_new(self._residual)
-        self.B_force = compat.assemble_vector_new(compat.create_form(f.d_axle_force))
-        self.B_moment = self.b.duplicate()
+        self._load_columns = [self.b.duplicate() for _ in self._load_forms]
+        self._sides_bcs()
         self.ksp = PETSc.KSP().create(comm)
         self.ksp.setOptionsPrefix("rolling_steady_")
         self.ksp.setType("preonly")
@@ -103,8 +103,8 @@ class SteadySolver:
         self.ksp.setFromOptions()
         self._velocity = compat.expression(f.velocity, p.V)
         self._powers = ScalarSet(p.msh, f.power_forms(), comm)    # one JIT module
-        self.axle_force = 0.0
-        self.moment = 0.0
+        #: the multipliers' values (``steady.gauges.LOADS_2D`` or ``LOADS_3D``)
+        self.loads = np.zeros(len(self._load_forms))
         #: Newton steps of the converged solves (``newton_iterations`` in the summary): the
         #: accepted ones, fresh or chord; a rejected chord step, retaken with a fresh Jacobian,
         #: counts once, and a solve that failed (a continuation step halved) not at all
@@ -112,70 +112,68 @@ class SteadySolver:
         #: Jacobians factorised (the failed solves' included), and steps taken with a reused
         #: factor (``newton``)
         self.factorisations = self.chord_steps = 0
-        self._columns = None     # (Y_f, Y_m, Schur complement) of the current factor
+        self._columns = None     # (responses to the loads, Schur complement) of the factor
         self._patch = None
         #: (K, C, M) compiled forms of ``stability.matrices``, made on first use
         self.linearised_forms = None
-        self._find_gauge_dofs()
+        self.gauges = Gauges(f, p, comm)
+        if f.sideways:
+            # the hub's mean rotations: minus the dead moments' columns (constant)
+            rows = []
+            for column, form in zip(self._load_columns[3:], self._load_forms[3:]):
+                compat.assemble_vector_into(column, form)
+                rows.append(column.copy())
+                rows[-1].scale(-1.0)
+            self.gauges.set_vectors(rows)
         R = self.scene.wheel.outer_radius
         self.penalty = self.scene.material.young_modulus * R
         # tighter than a time step's: the stick zone's stiff friction makes F_T sensitive to it
         self.tolerance = TOLERANCE_FACTOR * self.scene.solver.force_tolerance * p.force_scale
 
-    # -- gauge ---------------------------------------------------------------------------------
-    def _find_gauge_dofs(self) -> None:
-        """The x-dofs of the topmost and bottommost hub nodes: (owning rank, global index)."""
-        W, msh = self.forms.W, self.problem.msh
-        sub = W.sub(0).sub(0)
-        Vx, _ = sub.collapse()
-        facets = self.problem.wheel.facet_tags.find(geometry.HUB)
-        dofs, dofs_x = compat.locate_dofs_sub(sub, Vx, msh.topology.dim - 1, facets)
-        X = Vx.tabulate_dof_coordinates()[dofs_x]
-        owned = W.dofmap.index_map.size_local
-        start = W.dofmap.index_map.local_range[0]
-        mask = dofs < owned
-        self.gauge = []
-        for sign in (1.0, -1.0):
-            # highest (lowest) y, a tie (a mesh symmetric about x = 0) broken by the larger x,
-            # so that every partition picks the same node
-            keys = [(round(sign * y, 12), round(x, 12)) for x, y in X[mask, :2]]
-            best = max(range(len(keys)), key=keys.__getitem__) if keys else None
-            candidates = self.comm.allgather((keys[best], self.comm.rank) if keys else None)
-            _, rank = max(c for c in candidates if c is not None)
-            local = int(dofs[mask][best]) if rank == self.comm.rank else -1
-            self.gauge.append((rank, start + local if local >= 0 else -1, local))
+    # -- multipliers and constraints -------------------------------------------------------------
+    axle_force = property(lambda self: self.loads[0],
+                          lambda self, value: self.loads.__setitem__(0, value))
+    moment = property(lambda self: self.loads[1],
+                      lambda self, value: self.loads.__setitem__(1, value))
 
-    def _gauge_values(self, vec: PETSc.Vec) -> np.ndarray:
-        """C^T v: the two gauge entries of a vector, on every rank."""
-        values = np.zeros(2)
-        for i, (rank, _, local) in enumerate(self.gauge):
-            if rank == self.comm.rank:
-                values[i] = vec.array_r[local]
-        return self.comm.allreduce(values, op=MPI.SUM)
-
-    def _add_gauge(self, vec: PETSc.Vec, values) -> None:
-        for (rank, _, local), value in zip(self.gauge, values):
-            if rank == self.comm.rank:
-                vec.array[local] += value
+    def _sides_bcs(self) -> None:
+        """``model.sides = "plane-strain"`` (3D): u_z = 0 on both sides, as the transient
+        model's (``problem``): unit rows and columns in J, zero residual and load entries."""
+        self.bcs, self.constrained = [], np.zeros(0, dtype=np.int32)
+        p = self.problem
+        if p.gdim != 3 or self.scene.model.sides != "plane-strain":
+            return
+        sub = self.forms.W.sub(0).sub(2)
+        Vz, _ = sub.collapse()
+        facets = p.wheel.facet_tags.find(geometry.SIDES)
+        dofs = compat.locate_dofs_sub(sub, Vz, p.msh.topology.dim - 1, facets)
+        self.bcs = [fem.dirichletbc(fem.Function(Vz), dofs, sub)]
+        owned = self.forms.W.dofmap.index_map.size_local * self.forms.W.dofmap.index_map_bs
+        self.constrained = dofs[0][dofs[0] < owned]
 
     # -- one state -------------------------------------------------------------------------------
     def _set_loads(self, factor: float = 1.0) -> None:
         ld = self.scene.loads
-        self.problem.loads.set(factor * ld.axle_load, self.axle_force, self.moment,
-                               factor * ld.gravity)
+        lateral = self.loads[2] if len(self.loads) > 2 else 0.0
+        self.problem.loads.set(factor * ld.axle_load, self.loads[0], self.loads[1],
+                               factor * ld.gravity, lateral)
+        for constant, value in zip(self.forms.hub_moments, self.loads[3:]):
+            constant.value = value
 
     def _assemble_residual(self) -> float:
         """R + p C C^T x into b; returns |R| (with the gauge's violation)."""
         self._set_loads(self._factor)
         compat.assemble_vector_into(self.b, self._residual)
+        self.b.array[self.constrained] = 0.0
         x = compat.petsc_vector(self.forms.x)
-        gauge = self._gauge_values(x)
+        gauge = self.gauges.point_values(x)
         norm = math.sqrt(self.b.norm() ** 2 + (self.penalty * np.linalg.norm(gauge)) ** 2)
-        self._add_gauge(self.b, self.penalty * gauge)
+        self.gauges.add(self.b, self.penalty * gauge)
         return norm
 
     def newton(self, factor: float = 1.0) -> int:
-        """Newton on (u, Z, F_Z, M) at the current Omega, v; returns the iterations.
+        """Newton on (u, Z) and the multipliers at the current Omega, v; returns the
+        iterations.
 
         The factor of the Jacobian is kept between iterations and between calls (a chord step,
         ~1/15 of a fresh one: assembly and factorisation are ~94 % of an iteration) while
@@ -195,7 +193,7 @@ class SteadySolver:
             if it == maxit:
                 break
             x.copy(x0)
-            loads0 = (self.axle_force, self.moment)
+            loads0 = self.loads.copy()
             chord = self._columns is not None and REUSE_CONTRACTION > 0.0
             if chord:
                 trial = self._update(x, x0, loads0, y, dx, norm, backtrack=False)
@@ -222,8 +220,7 @@ class SteadySolver:
         for _ in range(8):
             x.array[:] = x0.array + step * dx.array
             x.ghostUpdate(PETSc.InsertMode.INSERT, PETSc.ScatterMode.FORWARD)
-            self.axle_force = loads0[0] + step * d_load[0]
-            self.moment = loads0[1] + step * d_load[1]
+            self.loads[:] = loads0 + step * d_load
             trial = self._assemble_residual()
             if (not backtrack or trial < (1.0 - 1e-4 * step) * norm
                     or norm <= 10.0 * self.tolerance):
@@ -235,35 +232,38 @@ class SteadySolver:
         """Back to the state x0 and its loads, with its residual in b."""
         x0.copy(x)
         x.ghostUpdate(PETSc.InsertMode.INSERT, PETSc.ScatterMode.FORWARD)
-        self.axle_force, self.moment = loads0
+        self.loads[:] = loads0
         self._assemble_residual()
 
     def _factorise(self) -> None:
-        """The Jacobian at the current state, factorised; the responses to the two axle loads
-        (Y_f, Y_m) with it and their gauge values (the bordered system's Schur complement)."""
-        compat.assemble_matrix_into(self.A, self.jacobian_form)
-        for rank, glob, _ in self.gauge:
-            if rank == self.comm.rank:
-                self.A.setValue(glob, glob, self.penalty, addv=PETSc.InsertMode.ADD_VALUES)
+        """The Jacobian at the current state, factorised; the responses to the axle loads
+        (the columns B) with it and their gauge values (the bordered system's Schur
+        complement)."""
+        compat.assemble_matrix_into(self.A, self.jacobian_form, self.bcs)
+        self.gauges.add_diagonal(self.A, self.penalty)
         self.A.assemble()
-        compat.assemble_vector_into(self.B_moment, self._d_moment)
         self.ksp.setOperators(self.A)
-        Y_f, Y_m = self.B_force.duplicate(), self.B_moment.duplicate()
-        self.ksp.solve(self.B_force, Y_f)
-        self.ksp.solve(self.B_moment, Y_m)
-        schur = np.column_stack([self._gauge_values(Y_f), self._gauge_values(Y_m)])
-        self._columns = (Y_f, Y_m, schur)
+        responses = []
+        for column, form in zip(self._load_columns, self._load_forms):
+            compat.assemble_vector_into(column, form)
+            column.array[self.constrained] = 0.0
+            responses.append(column.duplicate())
+            self.ksp.solve(column, responses[-1])
+        schur = np.column_stack([self.gauges.values(y) for y in responses])
+        self._columns = (responses, schur)
         self.factorisations += 1
 
     def _direction(self, x, y, dx) -> np.ndarray:
-        """The Newton (or chord) step for the residual in b: dx and the axle loads' (dF_Z, dM),
+        """The Newton (or chord) step for the residual in b: dx and the axle loads' steps,
         which restore the gauge C^T (x + dx) = 0 exactly."""
-        Y_f, Y_m, schur = self._columns
+        responses, schur = self._columns
         self.b.scale(-1.0)
         self.ksp.solve(self.b, y)
         self.b.scale(-1.0)
-        d_load = np.linalg.solve(schur, self._gauge_values(y) + self._gauge_values(x))
-        dx.array[:] = y.array - d_load[0] * Y_f.array - d_load[1] * Y_m.array
+        d_load = np.linalg.solve(schur, self.gauges.values(y) + self.gauges.values(x))
+        dx.array[:] = y.array
+        for d, response in zip(d_load, responses):
+            dx.array[:] -= d * response.array
         return d_load
 
     def _say_progress(self, iteration: int, norm: float) -> None:
@@ -288,7 +288,7 @@ class SteadySolver:
     def _static(self, factors) -> None:
         sc, p = self.scene, self.problem
         self.forms.omega.value, self.forms.speed.value = 0.0, 0.0
-        self.axle_force = self.moment = 0.0
+        self.loads[:] = 0.0
         u = self.forms.x.x.array
         u[:] = 0.0
         V0, dofs = self.forms.W.sub(0).sub(1).collapse()
@@ -311,47 +311,72 @@ class SteadySolver:
             self.forms.speed.value = v0 + s * (speed - v0)
             self.newton()
 
-    def at(self, omega: float, speed: float, steps: int = 1) -> None:
-        """The steady state at (Omega, v) from the current one: a continuation in ``steps``
-        equal steps, each halved where Newton fails (down to 1/64 of the first)."""
-        om0, v0 = float(self.forms.omega.value), float(self.forms.speed.value)
-        saved = (self.forms.x.x.array.copy(), self.axle_force, self.moment)
+    def at(self, omega: float, speed: float, steps: int = 1,
+           slip_angle: float | None = None, camber: float | None = None) -> None:
+        """The steady state at (Omega, v) (and the slip angle and camber, 3D) from the
+        current one: a continuation in ``steps`` equal steps, each halved where Newton fails
+        (down to 1/64 of the first)."""
+        f = self.forms
+        om0, v0 = float(f.omega.value), float(f.speed.value)
+        a0, g0 = float(f.slip_angle.value), float(f.camber.value)
+        a1 = a0 if slip_angle is None else slip_angle
+        g1 = g0 if camber is None else camber
+        saved = (self.forms.x.x.array.copy(), self.loads.copy())
         s, step = 0.0, 1.0 / steps
         while s < 1.0 - 1e-12:
             t = min(1.0, s + step)
+            angle = (f", slip angle {a1:.4g} rad" if a1 != a0 else "") + (
+                f", camber {g1:.4g} rad" if g1 != g0 else "")
             self.stage = (f"{self.search}continuation to omega = {-omega:.6g} rad/s, "
-                          f"v = {speed:.4g} m/s, {t:.0%} of the way")
+                          f"v = {speed:.4g} m/s{angle}, {t:.0%} of the way")
             self.forms.omega.value = om0 + t * (omega - om0)
             self.forms.speed.value = v0 + t * (speed - v0)
+            self.forms.slip_angle.value = a0 + t * (a1 - a0)
+            self.forms.camber.value = g0 + t * (g1 - g0)
             try:
                 self.newton()
             except SteadyDiverged:
                 if step < 1.0 / (64 * steps):
                     raise
-                self.forms.x.x.array[:], self.axle_force, self.moment = saved
+                self.forms.x.x.array[:], self.loads[:] = saved
                 step *= 0.5
                 continue
-            saved = (self.forms.x.x.array.copy(), self.axle_force, self.moment)
+            saved = (self.forms.x.x.array.copy(), self.loads.copy())
             s = t
 
     def solve(self, steady) -> dict:
         """The state that the scene's ``[steady]`` section asks for, from the static one:
         Omega given (``angular_velocity``), or found by a secant on the slip ratio
-        (``slip_ratio``) or on the moment (``moment``); returns ``summary()``."""
+        (``slip_ratio``) or on the moment (``moment``); returns ``summary()``. In 3D the slip
+        angle and then the camber are continued last, from the straight rolling state (at
+        v = 0 the angle has no meaning), and the search for Omega keeps them."""
         self.search = ""
         self.static()
         v, steps = steady.speed, steady.continuation_steps
+        alpha = steady.slip_angle
         height = self.summary()["centre_height"]
         if steady.mode == "angular_velocity":
             self.at(-steady.value, v, steps)
+            self._turn(-steady.value, v, steady)
             return self.summary()
         ratio = steady.value if steady.mode == "slip_ratio" else 0.0
-        # omega h from the ratio's definition (s = v - omega h over max(|v|, |omega h|))
-        omega = (v / (1.0 + ratio) if ratio < 0.0 else v * (1.0 - ratio)) / height
+        # omega h from the ratio's definition (s = v_1 - omega h over max(|v_1|, |omega h|),
+        # v_1 = v cos alpha the centre's velocity along the heading)
+        v1 = v * math.cos(alpha)
+        omega = (v1 / (1.0 + ratio) if ratio < 0.0 else v1 * (1.0 - ratio)) / height
         self.at(-omega, v, steps)
+        self._turn(-omega, v, steady)
         if steady.mode == "slip_ratio":
             return self.find_slip_ratio(ratio)
         return self.find_moment(steady.value)
+
+    def _turn(self, omega: float, speed: float, steady) -> None:
+        """The slip angle, then the camber, continued from the current state (3D)."""
+        steps = steady.continuation_steps
+        if steady.slip_angle != 0.0:
+            self.at(omega, speed, steps, slip_angle=steady.slip_angle)
+        if steady.camber != 0.0:
+            self.at(omega, speed, steps, camber=steady.camber)
 
     def find_slip_ratio(self, ratio: float) -> dict:
         """The state of the given slip ratio at the current v (``search.for_slip_ratio``)."""
@@ -367,32 +392,8 @@ class SteadySolver:
 
     # -- measures --------------------------------------------------------------------------------
     def contact_rows(self) -> np.ndarray | None:
-        """The tread facets in contact, each by its means (the residual's quadrature): rows
-        (x - z1, y, p_n, p_t, slip, stick), sorted by x - z1 (+ ahead), gathered on rank 0
-        (None elsewhere). Facet means, not nodal values: the slip's derivative D u is
-        two-valued at a vertex, and in the stick zone, where p_t/p_n follows s/nu ~ 1e-4 of
-        the speed, nodal values alternate between vertex and mid-edge nodes."""
-        if self._patch is None:
-            Q = compat.vector_space(self.problem.msh, 0, family="DG", dim=6)
-            self._patch = (Q, compat.create_form(self.forms.patch_form(Q)))
-        Q, form = self._patch
-        b = compat.assemble_vector_new(form)
-        owned = Q.dofmap.index_map.size_local
-        sums = b.array_r.reshape(-1, 6)[:owned]
-        b.destroy()
-        rows = sums[sums[:, 0] > 0.0]
-        means = rows[:, 1:] / rows[:, :1]
-        p_n, p_t, slip, x, y = means.T
-        hit = p_n > 0.0
-        body = self.problem.body.motion(self.problem.u_force, self.problem.v_force)
-        nu = self.scene.friction.regularisation_velocity
-        stick = np.abs(slip) < stick_velocity(nu)
-        local = np.column_stack([x - body.centre[0], y, p_n, p_t, slip, stick])[hit]
-        gathered = self.comm.gather(local, root=0)
-        if self.comm.rank != 0:
-            return None
-        rows = np.vstack(gathered)
-        return rows[np.argsort(rows[:, 0])]
+        """The tread facets in contact by their means, on rank 0 (``measures.contact_rows``)."""
+        return measures.contact_rows(self)
 
     def update_fields(self) -> None:
         """The displacement and the particle velocity (ground frame) into the problem's
@@ -427,7 +428,7 @@ class SteadySolver:
         reference = max(abs(velocity[0]), abs(omega * height))
         F_N, F_T, contact = m["normal_force"], m["tangential_force"], m["contact_length"]
         Om = float(self.forms.omega.value)
-        measures = {
+        values = {
             "speed": speed, "angular_velocity": -Om, "rigid_body_angular_velocity": omega,
             "centre_height": height, "slip_velocity": slip,
             "slip_ratio": slip / reference if reference > 1e-12 else 0.0,
@@ -441,5 +442,7 @@ class SteadySolver:
                                  "upwind_power", "bedding_power")},
             "newton_iterations": self.iterations,
         }
+        if "lateral_force" in m:
+            values.update(measures.lateral(self, m, F_N, F_T))
         # Python numbers: they go into --set values and JSON (numpy 2's repr names its type)
-        return {k: v if isinstance(v, int) else float(v) for k, v in measures.items()}
+        return {k: v if isinstance(v, int) else float(v) for k, v in values.items()}

@@ -270,7 +270,7 @@ def stabilisation_spread(solver, modes: list, count: int, target: float,
     if (upwind == 0.0 or float(f.omega.value) == 0.0 or solver.scene.friction.law == "none"
             or not modes):
         return [0.0] * len(modes)
-    saved = (f.x.x.array.copy(), solver.axle_force, solver.moment, solver.iterations)
+    saved = (f.x.x.array.copy(), solver.loads.copy(), solver.iterations)
     try:
         for factor in HALVING:      # in steps: a Newton from 1 to 1/2 at once can fail
             f.upwind.value = factor * upwind
@@ -280,7 +280,7 @@ def stabilisation_spread(solver, modes: list, count: int, target: float,
         return None
     finally:
         f.upwind.value = upwind
-        f.x.x.array[:], solver.axle_force, solver.moment, solver.iterations = saved
+        f.x.x.array[:], solver.loads[:], solver.iterations = saved
         solver.update_fields()
     alike = modal_assurance(solver, modes, half)
     spreads = []
