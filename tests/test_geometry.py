@@ -24,9 +24,25 @@ def _integral(form) -> float:
 
 
 @pytest.mark.mpi
-def test_3d_tyre_measures_and_groups():
-    wheel = geometry.build_wheel_3d(MPI.COMM_WORLD, (0.0, R), R, R_HUB, WIDTH, 0.04, 2, 0.02)
+@pytest.mark.parametrize("mirrored", [False, True])
+def test_3d_tyre_measures_and_groups(mirrored):
+    """Also the mirrored mesh (``mesh.mirrored``, the half z >= 0 reflected): the same
+    measures, every cell positively oriented (int det J = int |det J|: the reflected cells'
+    vertices are renumbered), the mass centre on the mid-plane to round-off, and every node's
+    mirror image a node."""
+    wheel = geometry.build_wheel_3d(MPI.COMM_WORLD, (0.0, R), R, R_HUB, WIDTH, 0.04, 2, 0.02,
+                                    mirrored=mirrored)
     msh = wheel.msh
+    if mirrored:
+        J = ufl.JacobianDeterminant(msh)
+        assert _integral(J * ufl.dx(domain=msh)) == pytest.approx(
+            _integral(abs(J) * ufl.dx(domain=msh)), rel=1e-12)
+        z = ufl.SpatialCoordinate(msh)[2]
+        assert abs(_integral(z * ufl.dx(domain=msh))) < 1e-12 * WIDTH * math.pi * R**2 * WIDTH
+        owned = msh.geometry.index_map().size_local
+        points = np.vstack(MPI.COMM_WORLD.allgather(msh.geometry.x[:owned]))
+        keys = {tuple(p) for p in np.round(points, 10)}
+        assert all((x, y, round(-z_, 10) + 0.0) in keys for x, y, z_ in keys)
     assert msh.topology.dim == 3 and msh.geometry.dim == 3
     ds = ufl.Measure("ds", domain=msh, subdomain_data=wheel.facet_tags)
     volume = math.pi * (R**2 - R_HUB**2) * WIDTH
