@@ -12,6 +12,10 @@ the moment or the slip ratio as input, Omega is found by a bracketed search on M
 the ratio (``search``). A slip ratio always has a state, into full sliding; a moment above
 what the law's largest coefficient can transmit (``max_coefficient``) has none.
 
+In 3D the tyre is also held sideways, in yaw and in camber: five multipliers and gauges
+(``steady.gauges``), the slip angle and the camber inputs (``steady.forms``, ``steady.ground``);
+with ``model.sides = "plane-strain"`` u_z = 0 on the sides and the 2D pair.
+
 The tolerance is ``TOLERANCE_FACTOR`` times a time step's: in the stick zone p_t follows
 s / nu with s ~ 1e-4 of the speed, so a residual at the transient's tolerance left F_T uncertain
 by 1e-4 (partitions disagreed by that much). The gauge nodes are chosen alike on every
