@@ -130,11 +130,12 @@ def create_matrix(form: fem.FormMetaClass) -> PETSc.Mat:
     return fem.petsc.create_matrix(form)
 
 
-def assemble_matrix_into(A: PETSc.Mat, form: fem.FormMetaClass, bcs=()) -> None:
+def assemble_matrix_into(A: PETSc.Mat, form: fem.FormMetaClass, bcs=(),
+                         diagonal: float = 1.0) -> None:
     """Zero ``A`` and assemble a bilinear form into it; the rows and columns of Dirichlet
-    conditions ``bcs`` (homogeneous here) get a unit diagonal."""
+    conditions ``bcs`` (homogeneous here) get ``diagonal`` on the diagonal."""
     A.zeroEntries()
-    fem.petsc.assemble_matrix(A, form, bcs=list(bcs))
+    fem.petsc.assemble_matrix(A, form, bcs=list(bcs), diagonal=diagonal)
     A.assemble()
 
 

@@ -22,6 +22,7 @@ from mpi4py import MPI
 
 from conftest import OTHER_PARTITION, ROOT, SUBPROCESS_ENV
 from fenics_rolling.scene import load_scene
+from fenics_rolling.steady import stability
 from fenics_rolling.steady.solver import SteadySolver
 
 WIDTH = 0.1
@@ -133,7 +134,9 @@ def test_slip_angle_and_camber_push_as_the_brush_model_says(cornering):
 def test_plane_strain_slice_is_the_2d_steady_state():
     """The 3D tyre with u_z = 0 on both sides (``model.sides = "plane-strain"``) is the 2D
     plane-strain wheel: per metre of width, at the same Omega and v, the bedding force to 1e-3
-    (it carries the weight: measured 3e-6), the sink to 5e-4 R (measured 6e-5 R), and the
+    (it carries the weight: measured 3e-6), the sink to 5e-4 R (measured 6e-5 R), the bounce
+    and the pitch eigenvalues (``stability``, the sides' constraint in K alone) to 2 % of
+    |lambda| (measured 0.6 % and 0.7 %: 55.70 against 55.40 1/s, 101.48 against 100.80), and the
     slip ratio, friction force and moment within the mesh's spread. At fixed Omega near free
     rolling the friction follows the creep slope, ~1e6 N/m per unit slip: tetrahedra against
     triangles of the same sizes, 3 cm at the tread, differ by 5.5 % in the slip ratio and 6.7 %
@@ -143,13 +146,22 @@ def test_plane_strain_slice_is_the_2d_steady_state():
     common = [o for o in TYRE if not o.startswith(("mesh.dim", "mesh.mirrored", "wheel.width",
                                                    "loads."))]
     common += ["loads.moment=0", "loads.axle_force=0"]
-    results = {}
+    results, spectra = {}, {}
     for name, extra in (("2d", []), ("3d", ["mesh.dim=3", f"wheel.width={WIDTH}",
                                            "model.sides=plane-strain"])):
         scene = load_scene(None, common + extra)
         solver = SteadySolver(scene, MPI.COMM_WORLD)
         results[name] = solver.solve(scene.steady)
+        modal, shares, _ = stability.spectrum(solver, 8, max_frequency=20.0)
+        # the elastic oscillations (a mode mostly in the shift and relabelling, share >= 1/2,
+        # is the relabelling's discrete artefact: 2D has one at 96 1/s)
+        spectra[name] = [e.value for e, share in zip(modal, shares)
+                         if share < 0.5 and e.value.imag > 1.0]
     flat, slab = results["2d"], results["3d"]
+    bounce, pitch = sorted(spectra["2d"], key=lambda v: v.imag)[:2]
+    for value in (bounce, pitch):
+        nearest = min(spectra["3d"], key=lambda v: abs(v - value))
+        assert abs(nearest - value) < 0.02 * abs(value)
     R = 0.3
     assert slab["normal_force"] / WIDTH == pytest.approx(flat["normal_force"], rel=1e-3)
     assert abs(slab["centre_height"] - flat["centre_height"]) < 5e-4 * R
@@ -189,11 +201,23 @@ def test_steady_3d_on_two_ranks_is_the_serial_state(cornering, tmp_path):
     assert np.sign(table[:, 6].sum()) == np.sign(serial["lateral_force"])
 
 
-def test_stability_of_a_3d_scene_is_refused_in_one_line(tmp_path, capsys):
-    """``stability`` is 2D only: a 3D scene is one line and exit status 2, before any mesh."""
-    from fenics_rolling.steady.commands import stability
-
-    code = stability(load_scene(None, TYRE), str(tmp_path / "s"), progress=False)
-    assert code == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "mesh.dim = 3: stability is 2D only" in err[0]
+def test_undamped_frictionless_3d_rolling_is_conservative():
+    """Without Kelvin-Voigt damping and friction, on a bedding counted per reference area (a
+    conservative spring), the rolling tyre's linearised motion is gyroscopic and conservative
+    but for the follower moment's small tangent: its oscillations neither grow nor decay,
+    |Re lambda| <= 1e-6 |lambda| (as the 2D test; measured 5e-7 at 11 Hz, 1e-8 elsewhere),
+    and the verdict is not "unstable": the yaw, free without friction, is a real pair
+    +-4e-4 1/s inside its error bar. A check of the 3D inertia: the skew gyroscopic term, the
+    centrifugal term on Y_perp (on Y the axial body force rho Omega^2 z would be a spurious
+    load) and the dead hub moments."""
+    scene = load_scene(None, TYRE + ["material.retardation_time=0", "friction.law=none",
+                                     "bedding.counted_per=reference"])
+    solver = SteadySolver(scene, MPI.COMM_WORLD)
+    solver.solve(scene.steady)
+    modal, shares, _ = stability.spectrum(solver, 12, max_frequency=30.0)
+    swinging = [e for e, share in zip(modal, shares)
+                if share < stability.NEUTRAL_SHARE and abs(e.value.imag) > 1.0]
+    assert len(swinging) >= 6
+    for e in swinging:
+        assert abs(e.value.real) <= 1e-6 * abs(e.value)
+    assert stability.verdict(modal, shares)["verdict"] != "unstable"

@@ -13,8 +13,8 @@ steady.max_frequency),
 error bar, ``steady.mode_errors``; the leading eigenvalue; the neutral modes,
 ``stability.rigid_shares``; the band covered) and ``modes.xdmf`` (the displacement part
 of each mode, real and imaginary, one "time" per mode). Exit statuses as for ``run``: 2 bad
-input (a folder that is not empty without --force, a 3D scene for ``stability``), 3 no steady
-state. In 3D (``steady`` only) contact.csv adds p_tz, slip_z and z, steady.json the lateral
+input (a folder that is not empty without --force), 3 no steady state. In 3D contact.csv
+adds p_tz, slip_z and z, steady.json the lateral
 force, the moments about the contact centre and the hub's multipliers (``steady.measures``),
 and footprint.png draws the patch (``post.steady_footprint``).
 """
@@ -92,11 +92,6 @@ def _solve(scene, out, force, progress, comm, command):
     except run_folder.FolderError as err:
         _say(comm, f"fenics-rolling: {err}", sys.stderr)
         return None, None, None, EXIT_BAD_INPUT
-    if scene.mesh.dim != 2 and command == "stability":
-        _say(comm, f"fenics-rolling: scene error: mesh.dim = {scene.mesh.dim}: {command} is "
-                   "2D only (plane strain; fenics-rolling steady solves the 3D state); set "
-                   "mesh.dim = 2", sys.stderr)
-        return folder, None, None, EXIT_BAD_INPUT
     if scene.friction.law in EXACT:
         _say(comm, f"fenics-rolling: scene error: friction.law = '{scene.friction.law}': "
                    f"{command} needs a friction law of the slip velocity alone (the exact laws "

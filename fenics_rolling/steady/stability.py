@@ -75,9 +75,11 @@ def matrices(solver):
         solver.linearised_forms = (solver.jacobian_form, compat.create_form(f.damping_form()),
                                    compat.create_form(f.mass_form()))
     out = []
-    for compiled in solver.linearised_forms:
+    # constrained dofs (plane-strain sides, 3D): a unit diagonal in K alone, so that they are
+    # zero in every mode and add no finite eigenvalue
+    for compiled, diagonal in zip(solver.linearised_forms, (1.0, 0.0, 0.0)):
         A = compat.create_matrix(compiled)
-        compat.assemble_matrix_into(A, compiled)
+        compat.assemble_matrix_into(A, compiled, solver.bcs, diagonal)
         out.append(A)
     return tuple(out)
 
@@ -102,18 +104,22 @@ def displacement_part(solver, vec, out):
 
 
 def rigid_shares(solver, pairs) -> list[float]:
-    """Each mode's share in the two motions that leave the steady state unchanged, the
-    horizontal shift e_1 and the relabelling rotation F w: |P phi|^2 / |phi|^2 in the mass
+    """Each mode's share in the motions that leave the steady state unchanged, the
+    horizontal shift e_1 (and e_3, a 3D tyre free sideways) and the relabelling rotation F w: |P phi|^2 / |phi|^2 in the mass
     norm, P the mass-orthogonal projection on their span. On the mesh the relabelling is not
     exactly free (the discrete annulus is not rotationally invariant), so it appears as a slow
     mode whose frequency and growth fall with h: a share near 1 marks it as that artefact."""
     p = solver.problem
     M = p.mass_matrix
-    shift = fem.Function(p.V)
-    shift.x.array.reshape(-1, p.gdim)[:, 0] = 1.0
+    motions = []
+    # the shifts along e_1 and, for a 3D tyre free sideways, e_3
+    for k in (0, 2) if solver.forms.sideways else (0,):
+        shift = fem.Function(p.V)
+        shift.x.array.reshape(-1, p.gdim)[:, k] = 1.0
+        motions.append(shift)
     turn = fem.Function(p.V)
     turn.interpolate(compat.expression(solver.forms.relabelling, p.V))
-    basis = [compat.petsc_vector(f) for f in (shift, turn)]
+    basis = [compat.petsc_vector(f) for f in (*motions, turn)]
     work = M.createVecRight()
 
     def inner(a, b):
