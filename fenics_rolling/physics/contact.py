@@ -47,11 +47,13 @@ def penetration(y, level):
     return ufl.max_value(level - y, 0.0)
 
 
-def support_measure(F, N):
-    """|(J F^-T N)_y|: the support length (3D: area) that a reference tread element of unit
-    length (area) with outward normal N covers in the deformed configuration."""
+def support_measure(F, N, normal=None):
+    """|(J F^-T N) . n|: the support length (3D: area) that a reference tread element of unit
+    length (area) with outward normal N covers in the deformed configuration, on a support of
+    normal n (default e_y; a tilted one in ``steady.ground``)."""
     cofactor = ufl.det(F) * ufl.inv(F).T
-    return abs(ufl.dot(cofactor * N, ufl.unit_vector(1, len(N))))
+    n = ufl.unit_vector(1, len(N)) if normal is None else normal
+    return abs(ufl.dot(cofactor * N, n))
 
 
 def bedding_pressure(y, level, modulus):

@@ -149,12 +149,12 @@ def slip_velocity(v):
     return v[0] if len(v) == 2 else ufl.as_vector((v[0], v[2]))
 
 
-def support_factor(u, N, counted_per: str):
+def support_factor(u, N, counted_per: str, normal=None):
     """Support length per reference tread length: ``contact.support_measure`` of the state u
     ("support", Winkler's springs on the support), or 1 ("reference": one per material point)."""
     if counted_per == "reference":
         return 1.0
-    return contact.support_measure(kinematics.deformation_gradient(u), N)
+    return contact.support_measure(kinematics.deformation_gradient(u), N, normal)
 
 
 def contact_state(X, u, v, level, modulus, law, anchor=None):

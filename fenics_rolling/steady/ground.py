@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import ufl
 
-from fenics_rolling.physics import contact, forms, kinematics
+from fenics_rolling.physics import forms
 
 
 class GroundAxes:
@@ -47,12 +47,8 @@ class GroundAxes:
         """The bedding's traction on the tread per reference area in the support's axes,
         (p_x, p_n, p_t): the transient model's, given the particle velocity."""
         c = problem.params
-        if problem.scene.bedding.counted_per == "reference":
-            factor = 1.0
-        else:
-            F = kinematics.deformation_gradient(u)
-            cofactor = ufl.det(F) * ufl.inv(F).T
-            factor = abs(ufl.dot(cofactor * ufl.FacetNormal(problem.msh), self.n))
+        factor = forms.support_factor(u, ufl.FacetNormal(problem.msh),
+                                      problem.scene.bedding.counted_per, self.n)
         return forms.contact_traction(self.to_ground(X), self.to_ground(u),
                                       self.to_ground(velocity), c.level, c.modulus,
                                       problem.law, factor)
@@ -68,6 +64,3 @@ class GroundAxes:
         tilt = ufl.inner(self.n - self.e2, du)
         return (c.density * ld.gravity * tilt * m.dx
                 + (c.line_mass * ld.gravity + ld.axle_load / c.hub_length) * tilt * m.ds_hub)
-
-    def in_contact(self, x, level):
-        return contact.in_contact(self.height(x), level)
